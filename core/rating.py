@@ -1,8 +1,46 @@
-"""Rating every cell of every profile (SPEC section 1).  API placeholder, implementation follows."""
+"""Rating every cell of every profile (SPEC section 1).
+
+A profile is a run of valid cells along one row (or column) of the DEM.  Each interior cell gets
+a signed rating; end cells get 0 and invalid cells NaN.
+
+Visvalingam (effective area or perpendicular distance): repeatedly eliminate the point of least
+metric (lowest index first on ties) and give it ``sign(A) * max(metric, running maximum)``.
+Douglas-Peucker: split each section at its point of largest offset and give that point
+``sign(A) * min(offset, magnitude of the enclosing section's split point)``.
+
+Both are vectorised across profiles, never looping over cells in Python:
+
+* Visvalingam advances all profiles of a chunk in lockstep, one elimination per profile and
+  step.  The least metric of each profile is found through a two-level minimum (blocks of about
+  sqrt(n) cells), so a step costs O(sqrt(n)) per profile instead of O(n).  Points whose area is
+  exactly zero at the start are removed at once: removing a collinear point never makes another
+  point's area zero or non-zero, so the sequential algorithm removes exactly those first.
+* Douglas-Peucker splits every open section of every profile at once, one tree level per pass.
+
+Two choices where SPEC section 1 is silent, both following the thesis's statement of the
+algorithm (section 3.3.1.1, "use the latter's area instead"):
+
+* the running maximum is kept in magnitude, so it never falls back; a point whose recomputed
+  area becomes exactly zero later in the elimination gets the running maximum as its magnitude
+  (not 0), which keeps ``|rating| > t`` equal to simplification at tolerance t;
+* that point keeps the sign of its last non-zero area.
+
+Areas are computed on cell indices and raw elevations and scaled afterwards (area metric), so
+ties stay exact on integer DEMs.
+"""
+import numpy as np
+
+from .errors import Cancelled
+
 AREA, DISTANCE, DOUGLAS_PEUCKER = 0, 1, 2
+METRICS = (AREA, DISTANCE, DOUGLAS_PEUCKER)
+
+# Cells handled in one chunk of profiles: bounds the working memory (about 60 bytes a cell).
+DEFAULT_CHUNK_CELLS = 4_000_000
 
 
-def rate_profiles(z, valid=None, metric=AREA, spacing=1.0, z_factor=1.0, progress=None):
+def rate_profiles(z, valid=None, metric=AREA, spacing=1.0, z_factor=1.0, progress=None,
+                  chunk_cells=DEFAULT_CHUNK_CELLS):
     """Rate every cell of each row of ``z`` (shape (P, n)).
 
     valid: bool mask of the same shape (None: all finite cells); invalid cells split a row
@@ -10,14 +48,238 @@ def rate_profiles(z, valid=None, metric=AREA, spacing=1.0, z_factor=1.0, progres
     per row.  Returns float64 ratings of the same shape, NaN where invalid, 0 at profile ends.
     progress(fraction) is called now and then; returning False raises errors.Cancelled.
     """
-    raise NotImplementedError
+    z, valid, spacing = _prepare(z, valid, spacing, metric, z_factor)
+    out = np.full(z.shape, np.nan)
+    _rate_in_chunks([(z, valid, spacing, out)], metric, float(z_factor), progress, chunk_cells)
+    return out
 
 
 def rate_dem(dem, valid=None, metric=AREA, row_spacing=1.0, col_spacing=1.0, z_factor=1.0,
-             progress=None):
+             progress=None, chunk_cells=DEFAULT_CHUNK_CELLS):
     """Row and column ratings of a DEM (rows west to east, columns north to south).
 
     row_spacing: scalar or one value per row (geographic DEMs); col_spacing: scalar.
     Returns (row_rating, col_rating), each float64 of the DEM's shape, NaN where invalid.
     """
-    raise NotImplementedError
+    dem, valid, row_spacing = _prepare(dem, valid, row_spacing, metric, z_factor)
+    col_spacing = np.asarray(col_spacing, dtype=np.float64)
+    if col_spacing.ndim != 0:
+        raise ValueError("col_spacing must be a single value")
+    _check_spacing(col_spacing)
+    row_rating = np.full(dem.shape, np.nan)
+    col_rating_t = np.full(dem.shape[::-1], np.nan)
+    jobs = [(dem, valid, row_spacing, row_rating),
+            (dem.T, valid.T, np.full(dem.shape[1], float(col_spacing)), col_rating_t)]
+    _rate_in_chunks(jobs, metric, float(z_factor), progress, chunk_cells)
+    return row_rating, col_rating_t.T
+
+
+def _prepare(z, valid, spacing, metric, z_factor):
+    if metric not in METRICS:
+        raise ValueError(f"unknown metric {metric!r}; use 0 (area), 1 (distance) or 2 (Douglas-Peucker)")
+    z = np.asarray(z, dtype=np.float64)
+    if z.ndim != 2:
+        raise ValueError(f"expected a 2-D array, got {z.ndim} dimensions")
+    finite = np.isfinite(z)
+    valid = finite if valid is None else (np.asarray(valid, dtype=bool) & finite)
+    if valid.shape != z.shape:
+        raise ValueError(f"valid mask of shape {valid.shape} does not match {z.shape}")
+    spacing = np.broadcast_to(np.asarray(spacing, dtype=np.float64), (z.shape[0],))
+    _check_spacing(spacing)
+    if not (np.isfinite(z_factor) and z_factor > 0):
+        raise ValueError(f"z factor must be a positive number, got {z_factor!r}")
+    return z, valid, spacing
+
+
+def _check_spacing(spacing):
+    if not np.all(np.isfinite(spacing) & (spacing > 0)):
+        raise ValueError("spacing must be positive and finite")
+
+
+def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells):
+    """Rate the rows of each job (z, valid, spacing, out) a chunk of rows at a time."""
+    total = sum(job[0].size for job in jobs) or 1
+    done = 0
+    for z, valid, spacing, out in jobs:
+        n_rows, n = z.shape
+        if n_rows == 0 or n == 0:
+            continue
+        step = max(1, chunk_cells // max(n, 1))
+        for start in range(0, n_rows, step):
+            stop = min(n_rows, start + step)
+            size = (stop - start) * n
+
+            def report(fraction, done=done, size=size):
+                if progress is not None and progress((done + fraction * size) / total) is False:
+                    raise Cancelled()
+
+            report(0.0)
+            zc = np.ascontiguousarray(z[start:stop])
+            vc = np.ascontiguousarray(valid[start:stop])
+            if metric == DOUGLAS_PEUCKER:
+                out[start:stop] = _douglas_peucker(zc, vc, spacing[start:stop], z_factor, report)
+            else:
+                out[start:stop] = _visvalingam(zc, vc, spacing[start:stop], z_factor,
+                                               metric == DISTANCE, report)
+            done += size
+    if progress is not None and progress(1.0) is False:
+        raise Cancelled()
+
+
+def _signed_area(z, a, b, c):
+    """Effective area of b between a and c (flat indices), positive above the chord.
+
+    Flat indices within one row differ by the cell offset, so they serve as x directly."""
+    za = z[a]
+    return 0.5 * ((z[b] - za) * (c - a) - (z[c] - za) * (b - a))
+
+
+def _distance(area, z, a, c, dx, z_factor):
+    """Perpendicular distance in metres of a point with raw area ``area`` from chord a-c."""
+    base = np.hypot(dx * (c - a), z_factor * (z[c] - z[a]))
+    return 2.0 * np.abs(area) * dx * z_factor / base
+
+
+def _runs(valid):
+    """Flat masks of the interior, first and last cells of the runs of valid cells."""
+    left = np.zeros_like(valid)
+    left[:, 1:] = valid[:, :-1]
+    right = np.zeros_like(valid)
+    right[:, :-1] = valid[:, 1:]
+    return (valid & left & right).ravel(), (valid & ~left).ravel(), (valid & ~right).ravel()
+
+
+def _visvalingam(z, valid, spacing, z_factor, use_distance, report):
+    n_prof, n = z.shape
+    block = 8
+    while block * block < n:
+        block *= 2
+    n_blocks = -(-n // block)
+    width = n_blocks * block
+    # Pad each row to whole blocks with invalid cells: they are never candidates.
+    zp = np.zeros((n_prof, width))
+    vp = np.zeros((n_prof, width), dtype=bool)
+    zp[:, :n] = np.where(valid, z, 0.0)
+    vp[:, :n] = valid
+    zf = zp.ravel()
+    interior, starts, _ = _runs(vp)
+    run_of = np.cumsum(starts) - 1
+    size = zf.size
+    idx = np.arange(size)
+
+    out = np.where(vp.ravel(), 0.0, np.nan)  # ends and zero-area points keep 0
+    inner = np.flatnonzero(interior)
+    area0 = _signed_area(zf, inner - 1, inner, inner + 1)
+    cand = inner[area0 != 0]
+
+    # Link the surviving points (ends and non-zero interior points) past the removed zeros.
+    keep = vp.ravel() & ~interior
+    keep[cand] = True
+    prev = np.maximum.accumulate(np.where(keep, idx, -1))
+    prev = np.concatenate(([-1], prev[:-1]))
+    nxt = np.minimum.accumulate(np.where(keep, idx, size)[::-1])[::-1]
+    nxt = np.concatenate((nxt[1:], [size]))
+
+    dx_cell = np.repeat(spacing, width)
+    area = np.zeros(size)
+    area[cand] = _signed_area(zf, prev[cand], cand, nxt[cand])
+    sign = np.sign(area)
+    key = np.full(size, np.inf)
+    if use_distance:
+        key[cand] = _distance(area[cand], zf, prev[cand], nxt[cand], dx_cell[cand], z_factor)
+    else:
+        key[cand] = np.abs(area[cand])
+    is_cand = np.zeros(size, dtype=bool)
+    is_cand[cand] = True
+    keys3 = key.reshape(n_prof, n_blocks, block)
+    block_min = keys3.min(axis=2)
+    running = np.zeros(int(run_of[-1]) + 1 if size else 0)
+
+    # Each step eliminates one point of every live profile; sorting the profiles by their
+    # number of candidates makes the live ones a prefix of the order.
+    remaining = np.bincount(cand // width, minlength=n_prof)
+    order = np.argsort(-remaining, kind="stable")
+    neg_sorted = -remaining[order]
+    steps = int(remaining.max()) if n_prof else 0
+    for step in range(steps):
+        if step % 64 == 0:
+            report(step / max(steps, 1))
+        rows = order[:np.searchsorted(neg_sorted, -step, side="left")]
+        blk = block_min[rows].argmin(axis=1)
+        off = keys3[rows, blk].argmin(axis=1)
+        b = rows * width + blk * block + off
+        # Monotone rule, per run of valid cells.
+        run = run_of[b]
+        mag = np.maximum(key[b], running[run])
+        running[run] = mag
+        out[b] = sign[b] * mag
+        key[b] = np.inf
+        a, c = prev[b], nxt[b]
+        nxt[a] = c
+        prev[c] = a
+        # Recompute the two neighbours (ends are no candidates and stay at infinity).
+        nb = np.concatenate((a, c))
+        nb = nb[is_cand[nb]]
+        nb_prev, nb_next = prev[nb], nxt[nb]
+        new_area = _signed_area(zf, nb_prev, nb, nb_next)
+        nonzero = new_area != 0
+        sign[nb] = np.where(nonzero, np.sign(new_area), sign[nb])
+        if use_distance:
+            key[nb] = _distance(new_area, zf, nb_prev, nb_next, dx_cell[nb], z_factor)
+        else:
+            key[nb] = np.abs(new_area)
+        is_cand[b] = False
+        # Refresh the block minima of the three touched blocks.
+        touched = np.stack(((a % width) // block, blk, (c % width) // block), axis=1)
+        touched_rows = rows[:, None]
+        block_min[touched_rows, touched] = keys3[touched_rows, touched].min(axis=2)
+
+    ratings = out.reshape(n_prof, width)[:, :n]
+    if not use_distance:
+        ratings = ratings * (spacing[:, None] * z_factor)
+    return ratings
+
+
+def _douglas_peucker(z, valid, spacing, z_factor, report):
+    n_prof, n = z.shape
+    zf = z.ravel()
+    vflat = valid.ravel()
+    interior, starts, stops = _runs(valid)
+    out = np.where(vflat, 0.0, np.nan)
+    size = zf.size
+    cells = np.arange(size)
+    # Each interior point belongs to the open section (lo, hi) it lies in; sections are
+    # contiguous, so sorted points form one group per section.
+    pts = np.flatnonzero(interior)
+    lo = np.maximum.accumulate(np.where(starts, cells, 0))[pts]
+    hi = np.minimum.accumulate(np.where(stops, cells, size)[::-1])[::-1][pts]
+    parent = np.full(pts.size, np.inf)
+    dx_cell = np.repeat(spacing, n)
+    total = max(pts.size, 1)
+    while pts.size:
+        report(1.0 - pts.size / total)
+        area = _signed_area(zf, lo, pts, hi)
+        mag = np.abs(area)
+        first = np.flatnonzero(np.concatenate(([True], lo[1:] != lo[:-1])))
+        sec_max = np.maximum.reduceat(mag, first)
+        counts = np.diff(np.append(first, pts.size))
+        sec_of = np.repeat(np.arange(first.size), counts)
+        is_max = mag == sec_max[sec_of]
+        pos = np.where(is_max, np.arange(pts.size), pts.size)
+        split_pos = np.minimum.reduceat(pos, first)
+        split = pts[split_pos]
+        # A section whose largest offset is zero is straight: its points all stay at 0.
+        straight = sec_max == 0
+        s_lo, s_hi, s_area = lo[split_pos], hi[split_pos], area[split_pos]
+        offset = _distance(s_area, zf, s_lo, s_hi, dx_cell[split], z_factor)
+        s_mag = np.minimum(offset, parent[split_pos])
+        out[split] = np.where(straight, 0.0, np.sign(s_area) * s_mag)
+        # Points go to the left or right half of their section's split.
+        my_split = split[sec_of]
+        alive = (pts != my_split) & ~straight[sec_of]
+        left = pts < my_split
+        lo = np.where(left, lo, my_split)
+        hi = np.where(left, my_split, hi)
+        parent = s_mag[sec_of]
+        pts, lo, hi, parent = pts[alive], lo[alive], hi[alive], parent[alive]
+    return out.reshape(n_prof, n)
