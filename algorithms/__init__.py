@@ -1,0 +1,1 @@
+"""Processing algorithms of the Terrain Sketch provider, one per module."""
