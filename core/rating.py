@@ -28,6 +28,8 @@ algorithm (section 3.3.1.1, "use the latter's area instead"):
 Areas are computed on cell indices and raw elevations and scaled afterwards (area metric), so
 ties stay exact on integer DEMs.
 """
+import os
+
 import numpy as np
 
 from .errors import Cancelled
@@ -35,27 +37,54 @@ from .errors import Cancelled
 AREA, DISTANCE, DOUGLAS_PEUCKER = 0, 1, 2
 METRICS = (AREA, DISTANCE, DOUGLAS_PEUCKER)
 
-# Cells handled in one chunk of profiles: bounds the working memory (about 60 bytes a cell).
+# Cells handled in one chunk of profiles: bounds the working memory (about 60 bytes a cell)
+# and, for the compiled kernel, the time between two progress reports.
 DEFAULT_CHUNK_CELLS = 4_000_000
+NUMBA_CHUNK_CELLS = 1_000_000
+KERNELS = ("numpy", "numba")
+KERNEL_VARIABLE = "TERRAIN_SKETCH_KERNEL"
+
+
+def numba_available():
+    try:
+        from . import rating_numba  # noqa: F401
+    except Exception:  # noqa: BLE001 -- numba missing or broken: the NumPy kernel serves
+        return False
+    return True
+
+
+def choose_kernel(kernel=None):
+    """The kernel to run: ``kernel``, else $TERRAIN_SKETCH_KERNEL, else auto (numba if
+    importable, otherwise numpy)."""
+    kernel = (kernel or os.environ.get(KERNEL_VARIABLE) or "auto").strip().lower()
+    if kernel == "auto":
+        return "numba" if numba_available() else "numpy"
+    if kernel not in KERNELS:
+        raise ValueError(f"{KERNEL_VARIABLE} must be numpy, numba or auto, not {kernel!r}")
+    if kernel == "numba" and not numba_available():
+        raise ValueError("the numba kernel was asked for but numba cannot be imported")
+    return kernel
 
 
 def rate_profiles(z, valid=None, metric=AREA, spacing=1.0, z_factor=1.0, progress=None,
-                  chunk_cells=DEFAULT_CHUNK_CELLS):
+                  chunk_cells=None, kernel=None):
     """Rate every cell of each row of ``z`` (shape (P, n)).
 
     valid: bool mask of the same shape (None: all finite cells); invalid cells split a row
     into separate profiles.  spacing: metres between neighbouring cells, a scalar or one value
     per row.  Returns float64 ratings of the same shape, NaN where invalid, 0 at profile ends.
     progress(fraction) is called now and then; returning False raises errors.Cancelled.
+    kernel: "numpy", "numba" or None (see choose_kernel); both give identical ratings.
     """
     z, valid, spacing = _prepare(z, valid, spacing, metric, z_factor)
     out = np.full(z.shape, np.nan)
-    _rate_in_chunks([(z, valid, spacing, out)], metric, float(z_factor), progress, chunk_cells)
+    _rate_in_chunks([(z, valid, spacing, out)], metric, float(z_factor), progress, chunk_cells,
+                    choose_kernel(kernel))
     return out
 
 
 def rate_dem(dem, valid=None, metric=AREA, row_spacing=1.0, col_spacing=1.0, z_factor=1.0,
-             progress=None, chunk_cells=DEFAULT_CHUNK_CELLS):
+             progress=None, chunk_cells=None, kernel=None):
     """Row and column ratings of a DEM (rows west to east, columns north to south).
 
     row_spacing: scalar or one value per row (geographic DEMs); col_spacing: scalar.
@@ -70,7 +99,7 @@ def rate_dem(dem, valid=None, metric=AREA, row_spacing=1.0, col_spacing=1.0, z_f
     col_rating_t = np.full(dem.shape[::-1], np.nan)
     jobs = [(dem, valid, row_spacing, row_rating),
             (dem.T, valid.T, np.full(dem.shape[1], float(col_spacing)), col_rating_t)]
-    _rate_in_chunks(jobs, metric, float(z_factor), progress, chunk_cells)
+    _rate_in_chunks(jobs, metric, float(z_factor), progress, chunk_cells, choose_kernel(kernel))
     return row_rating, col_rating_t.T
 
 
@@ -96,8 +125,12 @@ def _check_spacing(spacing):
         raise ValueError("spacing must be positive and finite")
 
 
-def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells):
+def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells, kernel):
     """Rate the rows of each job (z, valid, spacing, out) a chunk of rows at a time."""
+    if kernel == "numba":
+        from .rating_numba import rate_rows
+    if chunk_cells is None:
+        chunk_cells = NUMBA_CHUNK_CELLS if kernel == "numba" else DEFAULT_CHUNK_CELLS
     total = sum(job[0].size for job in jobs) or 1
     done = 0
     for z, valid, spacing, out in jobs:
@@ -116,7 +149,10 @@ def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells):
             report(0.0)
             zc = np.ascontiguousarray(z[start:stop])
             vc = np.ascontiguousarray(valid[start:stop])
-            if metric == DOUGLAS_PEUCKER:
+            if kernel == "numba":
+                out[start:stop] = rate_rows(zc, vc, np.ascontiguousarray(spacing[start:stop]),
+                                            z_factor, metric)
+            elif metric == DOUGLAS_PEUCKER:
                 out[start:stop] = _douglas_peucker(zc, vc, spacing[start:stop], z_factor, report)
             else:
                 out[start:stop] = _visvalingam(zc, vc, spacing[start:stop], z_factor,
