@@ -1,0 +1,181 @@
+"""A whole sketch from a DEM and its ratings: core cells, p-strokes, layout (thesis figure 3.2).
+
+The Processing algorithm reads the rasters, fills a :class:`Grid` and :class:`SketchParams`
+and writes the features this module returns; everything here is plain NumPy.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import corecells, layout, strokes, views
+from .corecells import SHARE, VALUE  # noqa: F401  (re-exported for callers)
+from .errors import Cancelled
+
+HORIZON = "horizon"
+# Thesis table 4.3: extension to the viewer's left and right per type.
+THESIS_EXTEND_LEFT = (strokes.FULL, strokes.NONE, strokes.MINIMAL, strokes.FULL)
+THESIS_EXTEND_RIGHT = (strokes.FULL, strokes.MINIMAL, strokes.NONE, strokes.FULL)
+
+
+@dataclass
+class SketchParams:
+    view: int = views.SOUTH
+    tolerance_mode: int = SHARE
+    draw: tuple = (True, True, True, True)
+    tolerances: tuple = corecells.THESIS_SHARES
+    extend_left: tuple = THESIS_EXTEND_LEFT
+    extend_right: tuple = THESIS_EXTEND_RIGHT
+    vertical_exaggeration: float = 3.0
+    separation: float = 0.0  # layout units; 0: a fifth of the spacing between profiles
+    horizon: bool = True
+    simplify_method: int = 0  # 0 Visvalingam, 1 Douglas-Peucker
+    simplify_tolerance: float = 0.0  # layout units; 0: no simplification
+
+
+@dataclass
+class Grid:
+    """Where the DEM lies.  z: elevations times the z factor (NaN at nodata), [row, col]."""
+    z: np.ndarray
+    geotransform: tuple  # GDAL order: x0, dx/col, dx/row, y0, dy/col, dy/row
+    cell_width: float  # layout units between cell centres along a row
+    cell_height: float  # layout units between cell centres along a column
+    height_scale: float = 1.0  # layout units per unit of z
+    origin: tuple = None  # (X0, Y0) of the layout; default: the extent's lower-left corner
+
+    def lower_left(self):
+        if self.origin is not None:
+            return self.origin
+        x0, a, b, y0, c, d = self.geotransform
+        n_rows, n_cols = self.z.shape
+        corners_x = [x0, x0 + a * n_cols, x0 + b * n_rows, x0 + a * n_cols + b * n_rows]
+        corners_y = [y0, y0 + c * n_cols, y0 + d * n_rows, y0 + c * n_cols + d * n_rows]
+        return min(corners_x), min(corners_y)
+
+
+@dataclass
+class Stroke:
+    stroke_type: str
+    profile: int
+    first_cell: int
+    last_cell: int
+    n_cells: int
+    n_core: int
+    max_rating: float
+    map_xyz: np.ndarray  # (N, 3) on the map, in the DEM's CRS
+    layout_parts: list  # visible parts, each (M, 2) in layout coordinates
+
+
+@dataclass
+class TypeStats:
+    stroke_type: str
+    drawn: bool
+    tolerance: float
+    n_core: int
+    core_share: float  # per cent of the valid cells
+    n_strokes: int
+    n_stroke_cells: int
+
+
+@dataclass
+class SketchResult:
+    strokes: list = field(default_factory=list)
+    stats: list = field(default_factory=list)
+    separation: float = 0.0
+    z_min: float = 0.0
+
+
+def resolve_tolerances(orthogonal, parallel, params):
+    """The rating tolerance of each type (share mode: computed from the ratings)."""
+    result = []
+    for i, sign in enumerate(corecells.SIGNS):
+        rating = parallel if corecells.USES_PARALLEL[i] else orthogonal
+        value = float(params.tolerances[i])
+        if params.tolerance_mode == SHARE:
+            value = corecells.tolerance_for_share(rating, sign, value)
+        elif value < 0:
+            raise ValueError(f"tolerance of {corecells.TYPES[i]} must not be negative")
+        result.append(value)
+    return result
+
+
+def sketch(grid, row_rating, col_rating, params, progress=None):
+    """Sketch the DEM from one side.  progress(fraction) returning False cancels."""
+    def report(fraction):
+        if progress is not None and progress(fraction) is False:
+            raise Cancelled()
+
+    view = params.view
+    z_view = views.to_view(grid.z, view)
+    orthogonal, parallel = views.orthogonal_and_parallel(row_rating, col_rating, view)
+    valid_view = np.isfinite(z_view)
+    n_valid = int(np.count_nonzero(valid_view))
+    rows = views.profiles_are_rows(view)
+    along = grid.cell_width if rows else grid.cell_height
+    across = grid.cell_height if rows else grid.cell_width
+    separation = params.separation if params.separation > 0 else across / 5.0
+    z_min = float(np.nanmin(grid.z)) if n_valid else 0.0
+    x0, y0 = grid.lower_left()
+    n_prof = z_view.shape[0]
+    drawn_y = (y0 + (np.arange(n_prof)[:, None] + 0.5) * separation
+               + params.vertical_exaggeration * grid.height_scale * (z_view - z_min))
+    report(0.05)
+    t0, t1 = layout.visible_intervals(drawn_y, valid_view)
+    report(0.3)
+
+    result = SketchResult(separation=separation, z_min=z_min)
+    tolerances = resolve_tolerances(orthogonal, parallel, params)
+    for i, name in enumerate(corecells.TYPES):
+        sign = corecells.SIGNS[i]
+        rating = parallel if corecells.USES_PARALLEL[i] else orthogonal
+        core = corecells.core_mask(rating, sign, tolerances[i])
+        n_core = int(np.count_nonzero(core))
+        stats = TypeStats(name, bool(params.draw[i]), tolerances[i], n_core,
+                          100.0 * n_core / n_valid if n_valid else 0.0, 0, 0)
+        result.stats.append(stats)
+        if not params.draw[i]:
+            continue
+        found = strokes.find_strokes(rating, sign, core, params.extend_left[i],
+                                     params.extend_right[i])
+        stats.n_strokes = int(found["profile"].size)
+        stats.n_stroke_cells = int(found["n_cells"].sum())
+        for j in range(stats.n_strokes):
+            d, first, last = (int(found[key][j]) for key in ("profile", "first_cell", "last_cell"))
+            u, z = strokes.stroke_vertices(z_view, d, first, last)
+            parts = layout.visible_pieces(drawn_y, t0, t1, d, float(u[0]), float(u[-1]))
+            parts = _simplified(parts, params, along, x0)
+            result.strokes.append(Stroke(
+                name, d, first, last, int(found["n_cells"][j]), int(found["n_core"][j]),
+                float(found["max_rating"][j]), _map_xyz(grid, view, d, u, z), parts))
+        report(0.3 + 0.15 * (i + 1))
+    if params.horizon and n_prof:
+        # The most distant profile, one feature per run of valid cells, subject to hiding.
+        d = n_prof - 1
+        line = valid_view[d]
+        run_first = np.flatnonzero(line & ~np.concatenate(([False], line[:-1])))
+        run_last = np.flatnonzero(line & ~np.concatenate((line[1:], [False])))
+        for first, last in zip(run_first.tolist(), run_last.tolist()):
+            u = np.arange(first, last + 1) + 0.5
+            parts = layout.visible_pieces(drawn_y, t0, t1, d, float(u[0]), float(u[-1]))
+            result.strokes.append(Stroke(
+                HORIZON, d, first, last, last - first + 1, 0, 0.0,
+                _map_xyz(grid, view, d, u, z_view[d, first:last + 1]),
+                _simplified(parts, params, along, x0)))
+    report(1.0)
+    return result
+
+
+def _simplified(parts, params, along, x0):
+    """Visible parts in layout coordinates (u in cells -> X), simplified when asked."""
+    out = []
+    for part in parts:
+        xy = np.column_stack((x0 + part[:, 0] * along, part[:, 1]))
+        if params.simplify_tolerance > 0:
+            xy = layout.simplify_polyline(xy, params.simplify_tolerance, params.simplify_method)
+        out.append(xy)
+    return out
+
+
+def _map_xyz(grid, view, d, u, z):
+    col, row = views.grid_position(view, grid.z.shape, d, u)
+    x0, a, b, y0, c, e = grid.geotransform
+    return np.column_stack((x0 + col * a + row * b, y0 + col * c + row * e, z))

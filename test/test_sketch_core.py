@@ -1,0 +1,243 @@
+"""The sketch pipeline in core (SPEC sections 2 to 5) on DEMs whose strokes are known by hand."""
+import numpy as np
+import pytest
+
+from terrain_sketch.core import corecells, rating, sketch, strokes, views
+
+NONE, MINIMAL, FULL = strokes.NONE, strokes.MINIMAL, strokes.FULL
+
+
+def read_asc(path):
+    lines = path.read_text().split("\n")
+    header = dict(line.split() for line in lines[:6])
+    z = np.loadtxt(lines[6:], ndmin=2)
+    z[z == float(header["NODATA_value"])] = np.nan
+    return z, float(header["cellsize"])
+
+
+@pytest.fixture(scope="module")
+def appendix_b(request):
+    from conftest import SHARED_DATA
+    folder = SHARED_DATA / "thesis_appendix_b"
+    if not folder.is_dir():
+        pytest.skip(f"thesis appendix B DEMs not found at {folder}")
+    return {p.name[0]: read_asc(p) for p in folder.glob("*.asc")}
+
+
+def grid_for(z, cell):
+    n_rows = z.shape[0]
+    return sketch.Grid(z=z, geotransform=(0.0, cell, 0.0, n_rows * cell, 0.0, -cell),
+                       cell_width=cell, cell_height=cell)
+
+
+def run(z, cell, view, tolerances=(1000.0,) * 4, mode=sketch.VALUE, **kw):
+    row, col = rating.rate_dem(z, row_spacing=cell, col_spacing=cell)
+    params = sketch.SketchParams(view=view, tolerance_mode=mode, tolerances=tolerances, **kw)
+    return sketch.sketch(grid_for(z, cell), row, col, params)
+
+
+def table(result, kind):
+    return sorted((s.profile, s.first_cell, s.last_cell) for s in result.strokes
+                  if s.stroke_type == kind)
+
+
+# DEM (a): every row is 100 100 200 300 400 400 300 200 100 100 (a ridge running north-south).
+# Worked by hand (10 m cells): the zero-area points 2, 3, 6, 7 go first; then on the remaining
+# 0 1 4 5 8 9 the areas are -150, 150, 150, -150 (cells^2 x m); ties go lowest index first:
+# cell 1 (-150), cell 4 (recomputed 150), cell 8 (-150), cell 5 (1350).  Times 10 m:
+ROW_RATING_A = [0, -1500, 0, 0, 1500, 13500, 0, 0, -1500, 0]
+
+
+def test_dem_a_ratings_worked_by_hand(appendix_b):
+    z, cell = appendix_b["a"]
+    row, col = rating.rate_dem(z, row_spacing=cell, col_spacing=cell)
+    np.testing.assert_array_equal(row, np.tile(ROW_RATING_A, (10, 1)))
+    np.testing.assert_array_equal(col, 0.0)
+
+
+def test_dem_a_from_the_south_ridge_crest_and_foot(appendix_b):
+    z, cell = appendix_b["a"]
+    result = run(z, cell, views.SOUTH, horizon=False)
+    assert table(result, "+parallel") == [] and table(result, "-parallel") == []
+    # +orthogonal: crest cells 4 and 5, extended minimally to the right (east) only.
+    assert table(result, "+orthogonal") == [(d, 4, 6) for d in range(10)]
+    # -orthogonal: foot cells 1 and 8, extended minimally to the left (west) only.
+    assert table(result, "-orthogonal") == sorted([(d, 0, 1) for d in range(10)]
+                                                  + [(d, 7, 8) for d in range(10)])
+
+
+def test_dem_a_from_the_west_is_the_opposite(appendix_b):
+    z, cell = appendix_b["a"]
+    result = run(z, cell, views.WEST, horizon=False)
+    assert table(result, "+orthogonal") == [] and table(result, "-orthogonal") == []
+    # Seen from the west the profiles are the columns: the ridge is a silhouette on the
+    # profiles through columns 4 and 5, the foot a -parallel stroke through columns 1 and 8,
+    # each the whole profile long.
+    assert table(result, "+parallel") == [(4, 0, 9), (5, 0, 9)]
+    assert table(result, "-parallel") == [(1, 0, 9), (8, 0, 9)]
+
+
+def test_left_and_right_are_the_viewers(appendix_b):
+    """+orthogonal extends minimally to the viewer's right: east from the south, west from
+    the north (SPEC section 2), so on the map the two strokes cover different columns."""
+    z, cell = appendix_b["a"]
+    for view, columns in ((views.SOUTH, {4, 5, 6}), (views.NORTH, {3, 4, 5})):
+        result = run(z, cell, view, horizon=False)
+        ridge = [s for s in result.strokes if s.stroke_type == "+orthogonal"]
+        assert len(ridge) == 10
+        for s in ridge:
+            centre_cols = {int(np.floor(x / cell)) for x in s.map_xyz[:, 0]
+                           if abs(x / cell % 1 - 0.5) < 1e-9}
+            assert centre_cols == columns, (view, centre_cols)
+
+
+def test_dem_b_strokes_lie_on_the_diagonal_ridge(appendix_b):
+    """DEM (b): z[r, c] depends on c - r only, with the crest at c - r in {0, 1}.  Rows and
+    columns both cross the ridge, so the convex core cells of both directions lie on the crest
+    and the concave ones at its feet, never on the slopes between."""
+    z, cell = appendix_b["b"]
+    offset = np.arange(10)[None, :] - np.arange(10)[:, None]  # c - r
+    crest = np.isin(offset, (0, 1))
+    row, col = rating.rate_dem(z, row_spacing=cell, col_spacing=cell)
+    for r in (row, col):
+        assert np.all(crest[r > 0]), "convex cells off the crest"
+        assert np.all(~crest[r < 0])
+        assert np.all(r[crest & (z == 400)] >= 0)
+    result = run(z, cell, views.SOUTH, tolerances=(100.0,) * 4)
+    for s in result.strokes:
+        if s.stroke_type in ("+parallel", "+orthogonal"):
+            row_index = 9 - s.profile
+            cols = np.arange(s.first_cell, s.last_cell + 1)
+            assert crest[row_index, cols].any()
+
+
+def test_dem_c_west_view_mirrors_the_south_view(appendix_b):
+    """DEM (c) equals its transpose, so its column rating is its row rating transposed and the
+    profiles seen from the west are those seen from the south, front and back exchanged:
+    stroke (d, first, last) from the west is stroke (9 - d, first, last) from the south."""
+    z, cell = appendix_b["c"]
+    assert np.array_equal(z, z.T)
+    south = run(z, cell, views.SOUTH, tolerances=(50.0,) * 4, horizon=False)
+    west = run(z, cell, views.WEST, tolerances=(50.0,) * 4, horizon=False)
+    for kind in corecells.TYPES:
+        mirrored = sorted((9 - d, a, b) for d, a, b in table(south, kind))
+        assert table(west, kind) == mirrored, kind
+    assert any(table(south, kind) for kind in corecells.TYPES)
+
+
+def test_dem_c_plateau_is_convex_and_the_crater_floor_concave(appendix_b):
+    """Across the crater (the profiles through its centre) the plateau cells are convex and the
+    floor concave; the tolerance picks the strongest of them."""
+    z, cell = appendix_b["c"]
+    row, _ = rating.rate_dem(z, row_spacing=cell, col_spacing=cell)
+    centre = row[4]  # 300 200 100 300 400 400 300 100 200 300
+    assert centre[2] < 0 and centre[7] < 0
+    assert centre[3] > 0 and centre[4] > 0 and centre[5] > 0 and centre[6] > 0
+    assert centre[1] == 0 and centre[8] == 0  # 300, 200, 100 are collinear
+
+
+@pytest.mark.parametrize("view", views.VIEWS)
+def test_share_mode_selects_the_share(view):
+    """The core-cell count is the achievable count nearest to the share.  Ratings tie often
+    (the monotone rule clamps many cells to the same value), so the share is not always hit
+    exactly; the brute-force search below tries every distinct rating as the tolerance."""
+    rng = np.random.default_rng(view)
+    z = rng.random((40, 30)) * 100.0
+    z[5:9, 10:14] = np.nan
+    shares = (2.5, 0.9, 1.0, 1.3)
+    result = run(z, 10.0, view, tolerances=shares, mode=sketch.SHARE)
+    row, col = rating.rate_dem(z, row_spacing=10.0, col_spacing=10.0)
+    orth, par = views.orthogonal_and_parallel(row, col, view)
+    n_valid = np.isfinite(z).sum()
+    exact = 0
+    for i, (stats, share) in enumerate(zip(result.stats, shares)):
+        r = par if corecells.USES_PARALLEL[i] else orth
+        m = corecells.SIGNS[i] * r[np.isfinite(r)]
+        target = round(share / 100 * n_valid)
+        achievable = {int(np.count_nonzero(m > t)) for t in np.unique(np.append(m[m >= 0], 0))}
+        best = min(abs(c - target) for c in achievable)
+        assert abs(stats.n_core - target) == best, stats
+        assert stats.n_core == np.count_nonzero(m > stats.tolerance)
+        assert stats.core_share == pytest.approx(100.0 * stats.n_core / n_valid)
+        exact += stats.n_core == target
+    assert exact >= 2
+
+
+def test_share_mode_counts_nearest_with_ties():
+    rating_values = np.array([[5.0, 5.0, 5.0, 3.0, 1.0, -1.0, 0.0, 2.0, 2.0, 4.0]])
+    # 20 % of 10 cells = 2, but the top value is tied three times: no tolerance selects 2.
+    tol = corecells.tolerance_for_share(rating_values, 1, 20.0)
+    assert np.count_nonzero(rating_values > tol) == 3
+    assert tol == 4.0  # 3 cells (off by 1) beats a tolerance of 5 giving 0 (off by 2)
+    assert corecells.tolerance_for_share(rating_values, 1, 100.0) == 0.0
+    assert corecells.tolerance_for_share(rating_values, -1, 10.0) == 0.0
+
+
+def test_extension_rules_on_one_profile():
+    r = np.array([[0, 1, 5, 6, 1, -1, 2, 9, 0, 3, 8, 0.0]])
+    core = r > 4
+    cases = {
+        (NONE, NONE): [(2, 3), (7, 7), (10, 10)],
+        (NONE, MINIMAL): [(2, 4), (7, 8), (10, 11)],
+        (NONE, FULL): [(2, 5), (7, 8), (10, 11)],
+        (MINIMAL, NONE): [(1, 3), (6, 7), (9, 10)],
+        (MINIMAL, MINIMAL): [(1, 4), (6, 11)],  # [6, 8] and [9, 11] touch: merged
+        (FULL, NONE): [(0, 3), (5, 10)],
+        (FULL, FULL): [(0, 11)],
+    }
+    for (left, right), expected in cases.items():
+        found = strokes.find_strokes(r, 1, core, left, right)
+        got = list(zip(found["first_cell"].tolist(), found["last_cell"].tolist()))
+        assert got == expected, (left, right)
+    found = strokes.find_strokes(r, 1, core, FULL, FULL)
+    assert found["n_core"].tolist() == [4] and found["max_rating"].tolist() == [9.0]
+
+
+def test_extension_never_enters_nodata_and_negative_types():
+    r = np.array([[0, 1, 5, np.nan, 6, 1, 7, 0]])
+    found = strokes.find_strokes(r, 1, r > 4, FULL, FULL)
+    assert list(zip(found["first_cell"], found["last_cell"])) == [(0, 2), (4, 7)]
+    neg = -r
+    found = strokes.find_strokes(neg, -1, neg < -4, MINIMAL, MINIMAL)
+    assert list(zip(found["first_cell"], found["last_cell"])) == [(1, 2), (4, 7)]
+    assert found["max_rating"].tolist() == [-5.0, -7.0]
+
+
+def test_stroke_vertices_run_through_midpoints():
+    z = np.array([[10.0, 20.0, 40.0, np.nan, 50.0, 60.0]])
+    u, h = strokes.stroke_vertices(z, 0, 1, 2)
+    assert u.tolist() == [1.0, 1.5, 2.5] and h.tolist() == [15.0, 20.0, 40.0]
+    u, h = strokes.stroke_vertices(z, 0, 4, 4)
+    assert u.tolist() == [4.5, 5.0] and h.tolist() == [50.0, 55.0]
+
+
+def test_south_view_with_cell_separation_is_a_plan_oblique_map():
+    """With separation = cell size the south view's layout lines up with the DEM: a visible
+    vertex at a cell centre, lowered by VE * (z - z_min), is that cell's centre on the map."""
+    rng = np.random.default_rng(3)
+    z = np.round(rng.random((25, 20)) * 50.0)
+    cell, ve = 30.0, 2.0
+    result = run(z, cell, views.SOUTH, tolerances=(1.0,) * 4, separation=cell,
+                 vertical_exaggeration=ve)
+    checked = 0
+    for s in result.strokes:
+        centres = {round(x, 6): (y, h) for x, y, h in s.map_xyz}
+        for part in s.layout_parts:
+            for x, y in part:
+                if round(x, 6) in centres and abs(x / cell % 1 - 0.5) < 1e-9:
+                    map_y, h = centres[round(x, 6)]
+                    assert y - ve * (h - np.nanmin(z)) == pytest.approx(map_y)
+                    checked += 1
+    assert checked > 100
+
+
+def test_nodata_never_in_strokes():
+    rng = np.random.default_rng(5)
+    z = rng.random((30, 30)) * 100
+    z[rng.random(z.shape) < 0.1] = np.nan
+    for view in views.VIEWS:
+        result = run(z, 10.0, view, tolerances=(5.0,) * 4, mode=sketch.SHARE)
+        zv = views.to_view(z, view)
+        for s in result.strokes:
+            assert np.isfinite(zv[s.profile, s.first_cell:s.last_cell + 1]).all()
+            assert np.isfinite(s.map_xyz).all()
