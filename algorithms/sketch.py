@@ -1,0 +1,384 @@
+"""terrainsketch:sketch -- the main job: a DEM drawn as the strokes a cartographer would sketch.
+
+Reads the DEM (and optionally its rating from ``ratecells``), lets ``core.sketch`` find the
+core cells, p-strokes and the vertical-oblique layout with hidden lines removed, and writes two
+styled line layers: the strokes on the map and the layout drawing.  Nothing is written until
+everything is computed, so a cancelled run leaves no output behind.
+"""
+import math
+
+import numpy as np
+from qgis.core import (
+    QgsCoordinateReferenceSystem,
+    QgsCoordinateTransform,
+    QgsFeature,
+    QgsFeatureSink,
+    QgsField,
+    QgsFields,
+    QgsGeometry,
+    QgsLineString,
+    QgsPointXY,
+    QgsProcessing,
+    QgsProcessingAlgorithm,
+    QgsProcessingException,
+    QgsProcessingMultiStepFeedback,
+    QgsProcessingOutputNumber,
+    QgsProcessingParameterBand,
+    QgsProcessingParameterBoolean,
+    QgsProcessingParameterEnum,
+    QgsProcessingParameterFeatureSink,
+    QgsProcessingParameterNumber,
+    QgsProcessingParameterRasterLayer,
+    QgsWkbTypes,
+)
+from qgis.PyQt.QtCore import QCoreApplication, QVariant
+from qgis.PyQt.QtGui import QIcon
+
+from ..core import corecells, rating, sketch, views
+from ..core.errors import Cancelled
+from . import raster_input, styles
+from .rate_cells import ICON_PATH
+
+TYPE_LABELS = ("+parallel (silhouettes)", "+orthogonal (ridges and spurs)",
+               "-orthogonal (valleys)", "-parallel (valleys behind silhouettes)")
+STAT_NAMES = (("TOLERANCE", "tolerance used"), ("N_CORE", "core cells"),
+              ("CORE_SHARE", "core cells, % of valid cells"), ("N_STROKES", "p-strokes"),
+              ("N_STROKE_CELLS", "cells in p-strokes"))
+
+
+def stroke_fields():
+    fields = QgsFields()
+    fields.append(QgsField("stroke_type", QVariant.String, len=12))
+    for name in ("profile", "first_cell", "last_cell", "n_cells", "n_core"):
+        fields.append(QgsField(name, QVariant.Int))
+    fields.append(QgsField("max_rating", QVariant.Double))
+    return fields
+
+
+class Sketch(QgsProcessingAlgorithm):
+    INPUT = "INPUT"
+    BAND = "BAND"
+    METRIC = "METRIC"
+    Z_FACTOR = "Z_FACTOR"
+    RATING = "RATING"
+    VIEW = "VIEW"
+    TOLERANCE_MODE = "TOLERANCE_MODE"
+    SIMPLIFY_METHOD = "SIMPLIFY_METHOD"
+    SIMPLIFY_TOLERANCE = "SIMPLIFY_TOLERANCE"
+    VERTICAL_EXAGGERATION = "VERTICAL_EXAGGERATION"
+    PROFILE_SEPARATION = "PROFILE_SEPARATION"
+    HORIZON = "HORIZON"
+    OUTPUT_STROKES = "OUTPUT_STROKES"
+    OUTPUT_LAYOUT = "OUTPUT_LAYOUT"
+
+    def __init__(self):
+        super().__init__()
+        self._dest_ids = []
+
+    def tr(self, string):
+        return QCoreApplication.translate("Sketch", string)
+
+    def createInstance(self):  # noqa: N802 (QGIS's name)
+        return Sketch()
+
+    def name(self):
+        return "sketch"
+
+    def displayName(self):  # noqa: N802
+        return self.tr("Sketch terrain")
+
+    def group(self):
+        return self.tr("Terrain sketch")
+
+    def groupId(self):  # noqa: N802
+        return "terrainsketch"
+
+    def icon(self):
+        return QIcon(ICON_PATH)
+
+    def tags(self):
+        return self.tr("dem,terrain,sketch,strokes,silhouette,ridge,valley,oblique,profile,"
+                       "hidden lines,landscape,pictorial").split(",")
+
+    def shortHelpString(self):  # noqa: N802
+        return self.tr(
+            "<p>Draws a DEM as a terrain sketch: the few pencil strokes a cartographer would "
+            "draw to show silhouettes, ridges and valleys (Dowson 1994, after Visvalingam). "
+            "Every cell is rated along its row and its column; cells rated beyond a tolerance "
+            "become <i>core cells</i> of four stroke types; strings of core cells are extended "
+            "along the profiles into <i>p-strokes</i>; the strokes are drawn in a "
+            "vertical-oblique view with hidden lines removed.</p>"
+            "<h3>Parameters</h3>"
+            "<p><b>Elevation model</b>, <b>Band</b>, <b>Rating metric</b>, <b>Z factor</b>: as "
+            "in <i>Rate cells</i> (Z factor 0.3048 for elevations in feet).</p>"
+            "<p><b>Cell ratings</b> (optional): the output of <i>Rate cells</i> for the same "
+            "DEM, so the slow rating runs once for many sketches.</p>"
+            "<p><b>View from</b>: the side the viewer stands on. Profiles across the line of "
+            "sight are drawn: rows from the south or north, columns from the west or east.</p>"
+            "<p><b>Tolerances as</b>: <i>share of cells</i> (default) sets each type's tolerance "
+            "so that the given per cent of the DEM's valid cells become its core cells, which "
+            "carries over between DEMs; <i>rating value</i> takes the tolerance as a rating "
+            "(square metres for effective area, metres otherwise). Raising a tolerance (or "
+            "lowering a share) keeps fewer, stronger features: fewer strokes.</p>"
+            "<p><b>Stroke types</b>: <i>+parallel</i>, convex across the line of sight: the "
+            "silhouettes of hills, the most important strokes; <i>+orthogonal</i>, convex "
+            "along the profile: ridges and spurs running towards you; <i>-orthogonal</i>, "
+            "concave along the profile: valleys; <i>-parallel</i>, concave across the line of "
+            "sight: the ground behind a silhouette. Each can be switched off.</p>"
+            "<p><b>Extension</b> to the viewer's left and right: <i>none</i> draws only the "
+            "core cells; <i>minimal</i> adds one cell, a short tick that suggests light from "
+            "one side; <i>full</i> follows the profile until the curvature changes sign, a "
+            "long flowing line. The defaults are the thesis's (table 4.3): silhouettes full "
+            "both ways, ridges one cell to the right, valleys one cell to the left.</p>"
+            "<p><b>Simplify strokes</b>: a tolerance in layout units (0 = off) to thin the "
+            "strokes' vertices for small drawings.</p>"
+            "<p><b>Vertical exaggeration</b>: multiplies heights in the drawing (thesis: 3). "
+            "<b>Profile separation</b>: the vertical offset between neighbouring profiles in "
+            "the drawing, in map units; 0 takes a fifth of the cell size. With the separation "
+            "equal to the cell size, the view from the south lines up with the DEM as a "
+            "plan-oblique map.</p>"
+            "<p><b>Draw the horizon</b>: adds the most distant profile (as far as it is "
+            "visible).</p>"
+            "<p><b>Strokes on the map</b>: the p-strokes along their rows or columns, 3-D lines "
+            "in the DEM's CRS. <b>Sketch layout</b>: the vertical-oblique drawing with hidden "
+            "parts clipped away, in the DEM's CRS (a UTM zone for a geographic DEM). Both are "
+            "styled with the thesis's symbolism and tagged by <i>stroke_type</i>.</p>")
+
+    def initAlgorithm(self, config=None):  # noqa: N802
+        self.addParameter(QgsProcessingParameterRasterLayer(
+            self.INPUT, self.tr("Elevation model (DEM)")))
+        self.addParameter(QgsProcessingParameterBand(
+            self.BAND, self.tr("Band"), defaultValue=1, parentLayerParameterName=self.INPUT))
+        self.addParameter(QgsProcessingParameterEnum(
+            self.METRIC, self.tr("Rating metric"),
+            options=[self.tr("Effective area (Visvalingam)"),
+                     self.tr("Perpendicular distance (Visvalingam)"),
+                     self.tr("Douglas-Peucker offset")], defaultValue=0))
+        self.addParameter(QgsProcessingParameterNumber(
+            self.Z_FACTOR, self.tr("Z factor (0.3048 for elevations in feet)"),
+            type=QgsProcessingParameterNumber.Type.Double, defaultValue=1.0, minValue=0.0))
+        self.addParameter(QgsProcessingParameterRasterLayer(
+            self.RATING, self.tr("Cell ratings from 'Rate cells' (optional)"), optional=True))
+        self.addParameter(QgsProcessingParameterEnum(
+            self.VIEW, self.tr("View from"),
+            options=[self.tr("South"), self.tr("West"), self.tr("North"), self.tr("East")],
+            defaultValue=0))
+        self.addParameter(QgsProcessingParameterEnum(
+            self.TOLERANCE_MODE, self.tr("Tolerances as"),
+            options=[self.tr("Share of the valid cells (%)"), self.tr("Rating value")],
+            defaultValue=0))
+        extensions = [self.tr("None"), self.tr("Minimal (one cell)"),
+                      self.tr("Full (to the change of curvature)")]
+        for i, key in enumerate(corecells.TYPE_KEYS):
+            label = self.tr(TYPE_LABELS[i])
+            self.addParameter(QgsProcessingParameterBoolean(
+                "DRAW_" + key, self.tr("Draw {0}").format(label), defaultValue=True))
+            self.addParameter(QgsProcessingParameterNumber(
+                "TOL_" + key, self.tr("Tolerance of {0}").format(label),
+                type=QgsProcessingParameterNumber.Type.Double,
+                defaultValue=corecells.THESIS_SHARES[i], minValue=0.0))
+            self.addParameter(QgsProcessingParameterEnum(
+                "EXTEND_LEFT_" + key, self.tr("Extend {0} to the left").format(label),
+                options=extensions, defaultValue=sketch.THESIS_EXTEND_LEFT[i]))
+            self.addParameter(QgsProcessingParameterEnum(
+                "EXTEND_RIGHT_" + key, self.tr("Extend {0} to the right").format(label),
+                options=extensions, defaultValue=sketch.THESIS_EXTEND_RIGHT[i]))
+        self.addParameter(QgsProcessingParameterEnum(
+            self.SIMPLIFY_METHOD, self.tr("Simplify strokes with"),
+            options=[self.tr("Visvalingam (area)"), self.tr("Douglas-Peucker (distance)")],
+            defaultValue=0))
+        self.addParameter(QgsProcessingParameterNumber(
+            self.SIMPLIFY_TOLERANCE, self.tr("Stroke simplification tolerance (0 = off)"),
+            type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0))
+        self.addParameter(QgsProcessingParameterNumber(
+            self.VERTICAL_EXAGGERATION, self.tr("Vertical exaggeration"),
+            type=QgsProcessingParameterNumber.Type.Double, defaultValue=3.0, minValue=0.0))
+        self.addParameter(QgsProcessingParameterNumber(
+            self.PROFILE_SEPARATION, self.tr("Profile separation (map units, 0 = automatic)"),
+            type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0))
+        self.addParameter(QgsProcessingParameterBoolean(
+            self.HORIZON, self.tr("Draw the horizon"), defaultValue=True))
+        self.addParameter(QgsProcessingParameterFeatureSink(
+            self.OUTPUT_STROKES, self.tr("Strokes on the map"),
+            QgsProcessing.SourceType.TypeVectorLine))
+        self.addParameter(QgsProcessingParameterFeatureSink(
+            self.OUTPUT_LAYOUT, self.tr("Sketch layout"), QgsProcessing.SourceType.TypeVectorLine))
+        for i, key in enumerate(corecells.TYPE_KEYS):
+            for stat, what in STAT_NAMES:
+                self.addOutput(QgsProcessingOutputNumber(
+                    "{0}_{1}".format(stat, key),
+                    self.tr("{0}: {1}").format(corecells.TYPES[i], self.tr(what))))
+
+    # ------------------------------------------------------------------ processing
+
+    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
+        steps = QgsProcessingMultiStepFeedback(3, feedback)
+        dem_layer = self.parameterAsRasterLayer(parameters, self.INPUT, context)
+        if dem_layer is None or not dem_layer.isValid():
+            raise QgsProcessingException(self.invalidRasterError(parameters, self.INPUT))
+        band = self.parameterAsInt(parameters, self.BAND, context)
+        metric = self.parameterAsEnum(parameters, self.METRIC, context)
+        z_factor = self.parameterAsDouble(parameters, self.Z_FACTOR, context)
+        if not (z_factor > 0 and math.isfinite(z_factor)):
+            raise QgsProcessingException(
+                self.tr("Z_FACTOR must be a number greater than 0, not {0}.").format(z_factor))
+        params = self._sketch_params(parameters, context)
+
+        dem, valid, info = raster_input.read_dem(dem_layer, band, feedback)
+        row_spacing, col_spacing = raster_input.spacing_in_metres(dem_layer, info, feedback)
+        rating_layer = self.parameterAsRasterLayer(parameters, self.RATING, context)
+        if rating_layer is not None:
+            row_rating, col_rating = raster_input.read_rating(rating_layer, dem_layer, valid,
+                                                              metric, feedback)
+        else:
+            steps.pushInfo(self.tr("Rating the DEM ({0} kernel)...").format(
+                rating.choose_kernel()))
+
+            def rating_progress(fraction):
+                steps.setProgress(100.0 * fraction)
+                return not steps.isCanceled()
+
+            try:
+                row_rating, col_rating = rating.rate_dem(
+                    dem, valid, metric, row_spacing, col_spacing, z_factor, rating_progress)
+            except Cancelled:
+                raise QgsProcessingException(self.tr("Cancelled: nothing was written.")) from None
+        steps.setCurrentStep(1)
+
+        grid, layout_crs = self._grid(dem_layer, dem, valid, z_factor, info, row_spacing,
+                                      col_spacing, context, feedback)
+
+        def sketch_progress(fraction):
+            steps.setProgress(100.0 * fraction)
+            return not steps.isCanceled()
+
+        try:
+            result = sketch.sketch(grid, row_rating, col_rating, params, sketch_progress)
+        except Cancelled:
+            raise QgsProcessingException(self.tr("Cancelled: nothing was written.")) from None
+        if steps.isCanceled():
+            raise QgsProcessingException(self.tr("Cancelled: nothing was written."))
+        steps.setCurrentStep(2)
+        self._report(result, params, steps)
+
+        # Everything is computed: write both outputs in one go (no partial output on cancel).
+        fields = stroke_fields()
+        sink, strokes_id = self.parameterAsSink(
+            parameters, self.OUTPUT_STROKES, context, fields, QgsWkbTypes.Type.LineStringZ,
+            dem_layer.crs())
+        if sink is None:
+            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_STROKES))
+        layout_sink, layout_id = self.parameterAsSink(
+            parameters, self.OUTPUT_LAYOUT, context, fields, QgsWkbTypes.Type.LineString,
+            layout_crs)
+        if layout_sink is None:
+            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_LAYOUT))
+        total = max(len(result.strokes), 1)
+        for n, stroke in enumerate(result.strokes):
+            attributes = [stroke.stroke_type, stroke.profile, stroke.first_cell,
+                          stroke.last_cell, stroke.n_cells, stroke.n_core,
+                          None if stroke.stroke_type == sketch.HORIZON else stroke.max_rating]
+            feature = QgsFeature(fields)
+            feature.setAttributes(attributes)
+            xyz = stroke.map_xyz
+            feature.setGeometry(QgsGeometry(QgsLineString(
+                xyz[:, 0].tolist(), xyz[:, 1].tolist(), xyz[:, 2].tolist())))
+            sink.addFeature(feature, QgsFeatureSink.Flag.FastInsert)
+            for part in stroke.layout_parts:
+                piece = QgsFeature(fields)
+                piece.setAttributes(attributes)
+                piece.setGeometry(QgsGeometry.fromPolylineXY(
+                    [QgsPointXY(x, y) for x, y in part.tolist()]))
+                layout_sink.addFeature(piece, QgsFeatureSink.Flag.FastInsert)
+            if n % 1000 == 0:
+                steps.setProgress(100.0 * n / total)
+        self._dest_ids = [strokes_id, layout_id]
+
+        outputs = {self.OUTPUT_STROKES: strokes_id, self.OUTPUT_LAYOUT: layout_id}
+        for i, key in enumerate(corecells.TYPE_KEYS):
+            s = result.stats[i]
+            values = (s.tolerance, s.n_core, s.core_share, s.n_strokes, s.n_stroke_cells)
+            for (stat, _), value in zip(STAT_NAMES, values):
+                outputs["{0}_{1}".format(stat, key)] = value
+        return outputs
+
+    def postProcessAlgorithm(self, context, feedback):  # noqa: N802
+        styles.style_outputs(self._dest_ids, context, feedback)
+        return {}
+
+    # ------------------------------------------------------------------ helpers
+
+    def _sketch_params(self, parameters, context):
+        mode = self.parameterAsEnum(parameters, self.TOLERANCE_MODE, context)
+        draw, tolerances, left, right = [], [], [], []
+        for key in corecells.TYPE_KEYS:
+            draw.append(self.parameterAsBoolean(parameters, "DRAW_" + key, context))
+            tol = self.parameterAsDouble(parameters, "TOL_" + key, context)
+            if not math.isfinite(tol) or tol < 0:
+                raise QgsProcessingException(
+                    self.tr("TOL_{0} must be 0 or more, not {1}.").format(key, tol))
+            if mode == sketch.SHARE and tol > 100:
+                raise QgsProcessingException(self.tr(
+                    "TOL_{0} is a share of the cells in per cent and must be at most 100, not "
+                    "{1}; set TOLERANCE_MODE to 1 to give a rating value.").format(key, tol))
+            tolerances.append(tol)
+            left.append(self.parameterAsEnum(parameters, "EXTEND_LEFT_" + key, context))
+            right.append(self.parameterAsEnum(parameters, "EXTEND_RIGHT_" + key, context))
+        if not any(draw):
+            raise QgsProcessingException(self.tr(
+                "All four stroke types are switched off (DRAW_...): switch at least one on."))
+        for name in (self.VERTICAL_EXAGGERATION, self.PROFILE_SEPARATION,
+                     self.SIMPLIFY_TOLERANCE):
+            value = self.parameterAsDouble(parameters, name, context)
+            if not math.isfinite(value) or value < 0:
+                raise QgsProcessingException(
+                    self.tr("{0} must be 0 or more, not {1}.").format(name, value))
+        return sketch.SketchParams(
+            view=self.parameterAsEnum(parameters, self.VIEW, context),
+            tolerance_mode=mode, draw=tuple(draw), tolerances=tuple(tolerances),
+            extend_left=tuple(left), extend_right=tuple(right),
+            vertical_exaggeration=self.parameterAsDouble(
+                parameters, self.VERTICAL_EXAGGERATION, context),
+            separation=self.parameterAsDouble(parameters, self.PROFILE_SEPARATION, context),
+            horizon=self.parameterAsBoolean(parameters, self.HORIZON, context),
+            simplify_method=self.parameterAsEnum(parameters, self.SIMPLIFY_METHOD, context),
+            simplify_tolerance=self.parameterAsDouble(
+                parameters, self.SIMPLIFY_TOLERANCE, context))
+
+    def _grid(self, layer, dem, valid, z_factor, info, row_spacing, col_spacing, context,
+              feedback):
+        """The core's Grid and the layout's CRS: the DEM's own, or a UTM zone if geographic."""
+        z = np.where(valid, dem * z_factor, np.nan)
+        crs = layer.crs()
+        if crs.isValid() and crs.isGeographic():
+            extent = layer.extent()
+            lon, lat = extent.center().x(), extent.center().y()
+            zone = min(max(int((lon + 180.0) // 6.0) + 1, 1), 60)
+            epsg = (32600 if lat >= 0 else 32700) + zone
+            layout_crs = QgsCoordinateReferenceSystem("EPSG:{0}".format(epsg))
+            transform = QgsCoordinateTransform(crs, layout_crs, context.transformContext())
+            corner = transform.transform(QgsPointXY(extent.xMinimum(), extent.yMinimum()))
+            centre_row = min(max(int(dem.shape[0] // 2), 0), dem.shape[0] - 1)
+            cell_width = float(np.atleast_1d(row_spacing)[centre_row])
+            feedback.pushInfo(self.tr(
+                "Geographic DEM: the layout is drawn in {0} (metres), {1:.3f} m between cells "
+                "along rows (at the central latitude) and {2:.3f} m along columns.").format(
+                    layout_crs.authid(), cell_width, col_spacing))
+            return sketch.Grid(z=z, geotransform=info.geotransform, cell_width=cell_width,
+                               cell_height=float(col_spacing), height_scale=1.0,
+                               origin=(corner.x(), corner.y())), layout_crs
+        metres = info.metres_per_unit
+        return sketch.Grid(z=z, geotransform=info.geotransform, cell_width=info.x_res,
+                           cell_height=info.y_res, height_scale=1.0 / metres), crs
+
+    def _report(self, result, params, feedback):
+        feedback.pushInfo(self.tr("View from the {0}; profile separation {1:g} map units.")
+                          .format(views.VIEW_NAMES[params.view], result.separation))
+        for s in result.stats:
+            if not s.drawn:
+                feedback.pushInfo(self.tr("{0}: not drawn.").format(s.stroke_type))
+                continue
+            feedback.pushInfo(self.tr(
+                "{0}: tolerance {1:g}, {2} core cells ({3:.2f} % of the valid cells), {4} "
+                "p-strokes over {5} cells.").format(s.stroke_type, s.tolerance, s.n_core,
+                                                  s.core_share, s.n_strokes, s.n_stroke_cells))

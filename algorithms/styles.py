@@ -1,0 +1,93 @@
+"""The thesis's symbolism (SPEC section 6) as QGIS styles that travel with the outputs.
+
+Convex strokes black and solid, concave -orthogonal strokes grey and dotted, all one thin
+width; -parallel black and solid (or short vertical ticks, appendix C.3); the horizon black.
+A style that must survive headless runs goes into the output itself: into the GeoPackage as
+its default style, or a sidecar .qml for other formats.  In the GUI a layer post-processor
+also applies it to the loaded layer.
+"""
+import os
+
+from qgis.core import (
+    QgsCategorizedSymbolRenderer,
+    QgsLineSymbol,
+    QgsProcessingLayerPostProcessorInterface,
+    QgsProcessingUtils,
+    QgsRendererCategory,
+    QgsVectorLayer,
+)
+
+STROKE_WIDTH_MM = "0.2"
+# (stroke_type, label, colour, pen style)
+SYMBOLS = (
+    ("+parallel", "+parallel (silhouettes)", "0,0,0,255", "solid"),
+    ("+orthogonal", "+orthogonal (ridges, spurs)", "0,0,0,255", "solid"),
+    ("-orthogonal", "-orthogonal (valleys)", "128,128,128,255", "dot"),
+    ("-parallel", "-parallel", "0,0,0,255", "solid"),
+    ("horizon", "horizon", "0,0,0,255", "solid"),
+)
+
+
+def stroke_symbol(colour, pen_style):
+    return QgsLineSymbol.createSimple({
+        "line_color": colour, "line_width": STROKE_WIDTH_MM, "line_width_unit": "MM",
+        "line_style": pen_style, "capstyle": "round", "joinstyle": "round"})
+
+
+def sketch_renderer():
+    categories = [QgsRendererCategory(value, stroke_symbol(colour, pen), label)
+                  for value, label, colour, pen in SYMBOLS]
+    return QgsCategorizedSymbolRenderer("stroke_type", categories)
+
+
+def apply_style(layer):
+    layer.setRenderer(sketch_renderer())
+    layer.triggerRepaint()
+
+
+def save_style_with_output(layer, feedback=None):
+    """Store the style in the output so that QGIS applies it whenever the layer is opened."""
+    apply_style(layer)
+    source = layer.source()
+    path = source.split("|")[0]
+    if layer.providerType() == "memory" or not os.path.isfile(path):
+        return
+    if path.lower().endswith(".gpkg"):
+        error = layer.saveStyleToDatabase(layer.name(), "Terrain Sketch: thesis symbolism",
+                                          True, "")
+        if error and feedback is not None:
+            feedback.pushWarning("Could not save the style into {0}: {1}".format(path, error))
+        return
+    qml = os.path.splitext(path)[0] + ".qml"
+    message, ok = layer.saveNamedStyle(qml)
+    if not ok and feedback is not None:
+        feedback.pushWarning("Could not write the style file {0}: {1}".format(qml, message))
+
+
+class StylePostProcessor(QgsProcessingLayerPostProcessorInterface):
+    """Applies the sketch style to an output layer loaded into the project (GUI runs)."""
+
+    instances = []  # QGIS does not own Python post-processors: keep them alive
+
+    def postProcessLayer(self, layer, context, feedback):  # noqa: N802 (QGIS's name)
+        if isinstance(layer, QgsVectorLayer) and layer.isValid():
+            apply_style(layer)
+
+    @classmethod
+    def create(cls):
+        processor = cls()
+        cls.instances.append(processor)
+        return processor
+
+
+def style_outputs(dest_ids, context, feedback):
+    """Style each written output (by its destination id), in the file and in the GUI."""
+    for dest_id in dest_ids:
+        if not dest_id:
+            continue
+        layer = QgsProcessingUtils.mapLayerFromString(dest_id, context)
+        if isinstance(layer, QgsVectorLayer) and layer.isValid():
+            save_style_with_output(layer, feedback)
+        if context.willLoadLayerOnCompletion(dest_id):
+            context.layerToLoadOnCompletionDetails(dest_id).setPostProcessor(
+                StylePostProcessor.create())
