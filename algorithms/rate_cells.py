@@ -9,9 +9,8 @@ import os
 import uuid
 
 import numpy as np
-from osgeo import gdal, osr
+from osgeo import gdal
 from qgis.core import (
-    Qgis,
     QgsCoordinateReferenceSystem,
     QgsProcessingAlgorithm,
     QgsProcessingException,
@@ -22,43 +21,21 @@ from qgis.core import (
     QgsProcessingParameterRasterDestination,
     QgsProcessingParameterRasterLayer,
     QgsRasterFileWriter,
-    QgsUnitTypes,
 )
 from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QIcon
 
 from ..core import rating
 from ..core.errors import Cancelled
-from .spacing import geographic_spacing
+from .raster_input import METRIC_KEYS, read_dem, spacing_in_metres
 
 ICON_PATH = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons", "terrain_sketch.svg")
 
-# Metric codes of the METRIC parameter, in SPEC order; the core uses the same numbers.
-METRIC_KEYS = ("effective_area", "perpendicular_distance", "douglas_peucker")
+# Units of the ratings, by METRIC code.
 METRIC_UNITS = ("m2", "m", "m")
 
 BAND_DESCRIPTIONS = ("Row rating (profiles west to east)",
                      "Column rating (profiles north to south)")
-
-# Raster block data types that hold plain numbers, and their NumPy dtypes.
-_NUMPY_TYPES = {
-    Qgis.DataType.Byte: np.uint8,
-    Qgis.DataType.UInt16: np.uint16,
-    Qgis.DataType.Int16: np.int16,
-    Qgis.DataType.UInt32: np.uint32,
-    Qgis.DataType.Int32: np.int32,
-    Qgis.DataType.Float32: np.float32,
-    Qgis.DataType.Float64: np.float64,
-}
-if hasattr(Qgis.DataType, "Int8"):  # QGIS >= 3.30
-    _NUMPY_TYPES[Qgis.DataType.Int8] = np.int8
-
-if hasattr(Qgis, "DistanceUnit"):  # QGIS >= 3.30 (and 4.x, where QgsUnitTypes' enums are gone)
-    _METERS = Qgis.DistanceUnit.Meters
-    _UNKNOWN_UNIT = Qgis.DistanceUnit.Unknown
-else:
-    _METERS = QgsUnitTypes.DistanceUnit.DistanceMeters
-    _UNKNOWN_UNIT = QgsUnitTypes.DistanceUnit.DistanceUnknownUnit
 
 
 class RateCells(QgsProcessingAlgorithm):
@@ -154,39 +131,18 @@ class RateCells(QgsProcessingAlgorithm):
         z_factor = self.parameterAsDouble(parameters, self.Z_FACTOR, context)
         destination = self.parameterAsOutputLayer(parameters, self.OUTPUT, context)
 
-        if not 1 <= band <= layer.bandCount():
-            raise QgsProcessingException(
-                self.tr("Band {0} does not exist: the DEM has {1} band(s).")
-                .format(band, layer.bandCount()))
         if metric not in (0, 1, 2):
             raise QgsProcessingException(self.tr("Unknown rating metric {0}.").format(metric))
         if not (z_factor > 0 and math.isfinite(z_factor)):
             raise QgsProcessingException(
                 self.tr("The Z factor must be a number greater than 0, not {0}.").format(z_factor))
-        width, height = layer.width(), layer.height()
-        if max(width, height) < 3:
-            raise QgsProcessingException(
-                self.tr("The DEM has only {0} x {1} cells: rating needs rows or columns of at "
-                        "least 3 cells.").format(width, height))
 
-        extent = layer.extent()
-        x_res = extent.width() / width
-        y_res = extent.height() / height
-        feedback.pushInfo(self.tr("DEM: {0} columns x {1} rows, cell {2:g} x {3:g} map units, "
-                                  "band {4}").format(width, height, x_res, y_res, band))
-
-        dem, valid = self._read_band(layer, band, feedback)
-        n_valid = int(valid.sum())
-        if n_valid == 0:
-            raise QgsProcessingException(
-                self.tr("Band {0} of the DEM holds no valid elevations (all nodata).").format(band))
-        feedback.pushInfo(self.tr("{0} of {1} cells hold elevations.").format(n_valid, dem.size))
+        dem, valid, info = read_dem(layer, band, feedback)
         if feedback.isCanceled():
             raise QgsProcessingException(self.tr("Cancelled"))
         feedback.setProgress(5)
 
-        row_spacing, col_spacing = self._spacing(layer.crs(), x_res, y_res, extent.yMaximum(),
-                                                 height, feedback)
+        row_spacing, col_spacing = spacing_in_metres(layer, info, feedback)
         feedback.pushInfo(self.tr("Metric: {0}; z factor {1:g}.")
                           .format(METRIC_KEYS[metric], z_factor))
 
@@ -207,110 +163,15 @@ class RateCells(QgsProcessingAlgorithm):
             raise QgsProcessingException(self.tr("Cancelled"))
         feedback.setProgress(95)
 
-        self._write(destination, layer, row_rating, col_rating, valid, metric, z_factor, band,
-                    feedback)
+        self._write(destination, layer, info, row_rating, col_rating, valid, metric, z_factor,
+                    band, feedback)
         feedback.setProgress(100)
         return {self.OUTPUT: destination}
 
-    # ------------------------------------------------------------------ reading
-
-    def _read_band(self, layer, band, feedback):
-        """The band as float64 and its valid mask (not nodata, finite), from the provider.
-
-        The provider's block applies the layer's nodata settings: the source nodata value
-        (unless the user switched it off) and any user-defined nodata ranges.
-        """
-        provider = layer.dataProvider()
-        width, height = layer.width(), layer.height()
-        block = provider.block(band, layer.extent(), width, height, feedback)
-        if block is None or not block.isValid() or block.width() != width \
-                or block.height() != height:
-            raise QgsProcessingException(
-                self.tr("Could not read band {0} of the DEM.").format(band))
-        dtype = _NUMPY_TYPES.get(block.dataType())
-        if dtype is None:
-            raise QgsProcessingException(
-                self.tr("Band {0} has a data type that is not a plain number ({1}); "
-                        "elevations must be integers or floating point.")
-                .format(band, block.dataType()))
-        raw = np.frombuffer(bytes(block.data()), dtype=dtype)
-        if raw.size != width * height:
-            raise QgsProcessingException(
-                self.tr("Could not read band {0} of the DEM.").format(band))
-        raw = raw.reshape(height, width)
-        dem = raw.astype(np.float64)
-        valid = np.isfinite(dem)
-        if block.hasNoDataValue():
-            nodata = block.noDataValue()
-            if dtype is np.float32:
-                valid &= raw != np.float32(nodata)
-            elif not math.isnan(nodata):
-                valid &= dem != nodata
-        elif block.hasNoData():
-            # No nodata value but a nodata bitmap: ask cell by cell (rare).
-            for r in range(height):
-                for c in range(width):
-                    if block.isNoData(r, c):
-                        valid[r, c] = False
-        return dem, valid
-
-    # ------------------------------------------------------------------ spacing
-
-    def _spacing(self, crs, x_res, y_res, y_max, height, feedback):
-        """(row_spacing, col_spacing) in metres, as ``rating.rate_dem`` takes them."""
-        if crs.isValid() and crs.isGeographic():
-            row_spacing, col_spacing = geographic_spacing(y_max, x_res, y_res, height)
-            feedback.pushInfo(self.tr(
-                "Geographic DEM ({0}): spacing on the WGS 84 ellipsoid; east-west {1:.4f} m "
-                "(northern row) to {2:.4f} m (southern row), north-south {3:.4f} m at the "
-                "central latitude {4:.6f} deg.").format(
-                    crs.authid() or crs.description(), row_spacing[0], row_spacing[-1],
-                    col_spacing, y_max - 0.5 * height * y_res))
-            return row_spacing, col_spacing
-
-        factor, how = self._metres_per_map_unit(crs)
-        if factor is None:
-            feedback.pushWarning(self.tr(
-                "The DEM has no CRS or its units are unknown: taking map units as metres."))
-            factor, how = 1.0, self.tr("assumed metres")
-        row_spacing, col_spacing = x_res * factor, y_res * factor
-        feedback.pushInfo(self.tr(
-            "Projected DEM ({0}, {1}): spacing east-west {2:.6f} m, north-south {3:.6f} m.")
-            .format(crs.authid() or crs.description() or self.tr("no CRS"), how,
-                    row_spacing, col_spacing))
-        if not (row_spacing > 0 and col_spacing > 0):
-            raise QgsProcessingException(self.tr("The DEM's cell size is not positive."))
-        return row_spacing, col_spacing
-
-    def _metres_per_map_unit(self, crs):
-        """(metres per map unit, description), or (None, None) when unknown."""
-        if not crs.isValid():
-            return None, None
-        units = crs.mapUnits()
-        if units == _UNKNOWN_UNIT:
-            return None, None
-        factor = QgsUnitTypes.fromUnitToUnitFactor(units, _METERS)
-        name = QgsUnitTypes.toString(units)
-        # QGIS 3.22 reports US survey feet as feet (0.3048 m); the CRS definition knows the
-        # exact factor (1200/3937 m), so prefer it when it names a unit close to QGIS's.
-        try:
-            srs = osr.SpatialReference()
-            if srs.ImportFromWkt(crs.toWkt(
-                    QgsCoordinateReferenceSystem.WktVariant.WKT_PREFERRED_GDAL)) == 0:
-                exact = srs.GetLinearUnits()
-                if exact > 0 and abs(exact / factor - 1.0) < 1e-4 and exact != factor:
-                    return exact, self.tr("{0}, {1} m per unit from the CRS").format(
-                        srs.GetLinearUnitsName(), exact)
-        except Exception:  # noqa: BLE001 -- the QGIS factor stands
-            pass
-        if factor == 1.0:
-            return factor, name
-        return factor, self.tr("{0}, {1} m per unit").format(name, factor)
-
     # ------------------------------------------------------------------ writing
 
-    def _write(self, destination, layer, row_rating, col_rating, valid, metric, z_factor, band,
-               feedback):
+    def _write(self, destination, layer, info, row_rating, col_rating, valid, metric, z_factor,
+               band, feedback):
         """Write both bands to a temporary file beside ``destination``, then rename it there."""
         extension = os.path.splitext(destination)[1].lstrip(".").lower()
         driver_name = QgsRasterFileWriter.driverForExtension(extension) or "GTiff"
@@ -328,10 +189,8 @@ class RateCells(QgsProcessingAlgorithm):
         stem, ext = os.path.splitext(os.path.basename(destination))
         temporary = os.path.join(folder, ".{0}.{1}.part{2}".format(stem, uuid.uuid4().hex[:8], ext))
 
-        height, width = row_rating.shape
-        extent = layer.extent()
-        geotransform = (extent.xMinimum(), extent.width() / width, 0.0,
-                        extent.yMaximum(), 0.0, -extent.height() / height)
+        height, width = valid.shape
+        geotransform = info.geotransform
         try:
             dataset = driver.Create(temporary, width, height, 2, gdal.GDT_Float64, options)
             if dataset is None:
