@@ -34,3 +34,122 @@ def shared_data():
     if not SHARED_DATA.is_dir():
         pytest.skip(f"shared test data not found at {SHARED_DATA}")
     return SHARED_DATA
+
+
+# ---------------------------------------------------------------------------------------------
+# QGIS side: the Processing provider for processing.run, qgis_process as a subprocess, and
+# small GeoTIFF DEMs written on the fly.  (pytest-qgis starts QgsApplication; it loads no
+# plugins, so tests register the provider themselves.)
+
+import json  # noqa: E402
+import shutil  # noqa: E402
+import subprocess  # noqa: E402
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+
+PROVIDER_ID = "terrainsketch"
+
+
+@pytest.fixture()
+def terrain_sketch_provider(qgis_processing):
+    """The plugin's provider, registered in the Processing registry (added once, kept)."""
+    from qgis.core import QgsApplication
+
+    from terrain_sketch.provider import TerrainSketchProvider
+
+    registry = QgsApplication.processingRegistry()
+    provider = registry.providerById(PROVIDER_ID)
+    if provider is None:
+        provider = TerrainSketchProvider()
+        assert registry.addProvider(provider), "could not register the terrainsketch provider"
+        _KEEP.append(provider)
+    return provider
+
+
+_KEEP = []  # Python references to providers handed to the registry
+
+
+@pytest.fixture()
+def no_terrain_sketch_provider(qgis_processing):
+    """Make sure the provider is not registered (for tests of the plugin's own registration)."""
+    from qgis.core import QgsApplication
+
+    registry = QgsApplication.processingRegistry()
+    if registry.providerById(PROVIDER_ID) is not None:
+        registry.removeProvider(PROVIDER_ID)
+    yield registry
+    if registry.providerById(PROVIDER_ID) is not None:
+        registry.removeProvider(PROVIDER_ID)
+
+
+class QgisProcess:
+    """Runs ``qgis_process.bin`` headless with the checkout as the only extra plugin."""
+
+    def __init__(self, exe, env):
+        self.exe = exe
+        self.env = env
+
+    def __call__(self, *args, timeout=900):
+        return subprocess.run([self.exe, *map(str, args)], env=self.env, capture_output=True,
+                              text=True, timeout=timeout, stdin=subprocess.DEVNULL)
+
+    def run_json(self, algorithm, **parameters):
+        """``--json run algorithm --NAME=value ...``: (CompletedProcess, parsed JSON or None)."""
+        args = ["--json", "run", algorithm] + [f"--{k}={v}" for k, v in parameters.items()]
+        done = self(*args)
+        try:
+            answer = json.loads(done.stdout)
+        except ValueError:
+            answer = None
+        return done, answer
+
+
+@pytest.fixture(scope="session")
+def qgis_process(tmp_path_factory):
+    """qgis_process.bin (not Debian's wrapper, whose --noversioncheck 3.22 rejects), with its
+    own profile folder, QGIS_PLUGINPATH at build/pkg (holding the terrain_sketch symlink) and
+    the plugin enabled."""
+    exe = shutil.which("qgis_process.bin") or "/usr/bin/qgis_process.bin"
+    if not os.path.exists(exe):
+        pytest.fail("qgis_process.bin not found: install Debian's qgis package (make test does)")
+    profile = tmp_path_factory.mktemp("qgis-process-profile")
+    env = dict(os.environ)
+    env.update(QT_QPA_PLATFORM="offscreen", QGIS_PLUGINPATH=str(PKG_PARENT),
+               QGIS_CUSTOM_CONFIG_PATH=str(profile))
+    runner = QgisProcess(exe, env)
+    done = runner("plugins", "enable", "terrain_sketch")
+    assert done.returncode == 0, f"enabling the plugin failed:\n{done.stdout}\n{done.stderr}"
+    return runner
+
+
+@pytest.fixture()
+def write_dem():
+    """write_dem(path, z, geotransform, crs=None, nodata=None, dtype=None) -> str path.
+
+    A single-band GeoTIFF; crs is an EPSG code, a WKT string or None (no CRS)."""
+    from osgeo import gdal, osr
+    import numpy as np
+
+    def write(path, z, geotransform, crs=None, nodata=None, dtype=None):
+        z = np.asarray(z)
+        gdal_type = {np.dtype(np.int16): gdal.GDT_Int16, np.dtype(np.int32): gdal.GDT_Int32,
+                     np.dtype(np.float32): gdal.GDT_Float32,
+                     np.dtype(np.float64): gdal.GDT_Float64}[np.dtype(dtype or z.dtype)]
+        ds = gdal.GetDriverByName("GTiff").Create(str(path), z.shape[1], z.shape[0], 1, gdal_type)
+        ds.SetGeoTransform(tuple(float(v) for v in geotransform))
+        if crs is not None:
+            srs = osr.SpatialReference()
+            if isinstance(crs, int):
+                srs.ImportFromEPSG(crs)
+            else:
+                srs.ImportFromWkt(crs)
+            ds.SetProjection(srs.ExportToWkt())
+        band = ds.GetRasterBand(1)
+        if nodata is not None:
+            band.SetNoDataValue(float(nodata))
+        band.WriteArray(z)
+        ds.FlushCache()
+        ds = None
+        return str(path)
+
+    return write
