@@ -1,0 +1,411 @@
+"""terrainsketch:ratecells end to end: through processing.run and through qgis_process.
+
+The written raster is checked against ``core.rating.rate_dem`` called directly on the DEM as
+GDAL reads it, with the horizontal spacing computed here independently of the plugin.
+"""
+import hashlib
+import math
+import os
+import subprocess
+
+import numpy as np
+import pytest
+from osgeo import gdal, osr
+
+import terrain_sketch.core.rating as rating
+from terrain_sketch.core.errors import Cancelled
+
+ALG = "terrainsketch:ratecells"
+US_SURVEY_FOOT = 1200.0 / 3937.0
+
+# WGS 84, written out here again so that the test does not trust the plugin's constants.
+A = 6378137.0
+F = 1 / 298.257223563
+E2 = F * (2 - F)
+
+
+def expected_geographic_spacing(geotransform, height):
+    """East-west spacing per row (N(phi) cos(phi) dlambda at the row centre) and north-south
+    spacing (M at the DEM's central latitude times dphi), metres."""
+    x0, dx, _, y0, _, dy = geotransform
+    rows = []
+    for i in range(height):
+        phi = math.radians(y0 + (i + 0.5) * dy)
+        n = A / math.sqrt(1 - E2 * math.sin(phi) ** 2)
+        rows.append(n * math.cos(phi) * math.radians(dx))
+    phi_c = math.radians(y0 + height / 2 * dy)
+    m = A * (1 - E2) / (1 - E2 * math.sin(phi_c) ** 2) ** 1.5
+    return np.array(rows), m * math.radians(-dy)
+
+
+def read_dem(path, band=1):
+    """(float64 elevations, valid mask, geotransform, WKT) as GDAL reads them."""
+    ds = gdal.Open(str(path))
+    b = ds.GetRasterBand(band)
+    z = b.ReadAsArray().astype(np.float64)
+    valid = np.isfinite(z)
+    nodata = b.GetNoDataValue()
+    if nodata is not None and not math.isnan(nodata):
+        valid &= z != nodata
+    return z, valid, ds.GetGeoTransform(), ds.GetProjection()
+
+
+def read_ratings(path):
+    ds = gdal.Open(str(path))
+    assert ds is not None, f"no raster at {path}"
+    assert ds.RasterCount == 2
+    bands = [ds.GetRasterBand(i) for i in (1, 2)]
+    for b in bands:
+        assert b.DataType == gdal.GDT_Float64
+        assert b.GetNoDataValue() is not None and math.isnan(b.GetNoDataValue())
+    assert "row" in bands[0].GetDescription().lower()
+    assert "column" in bands[1].GetDescription().lower()
+    return (bands[0].ReadAsArray(), bands[1].ReadAsArray(), ds.GetGeoTransform(),
+            ds.GetProjection(), ds.GetMetadata())
+
+
+def same_crs(wkt_a, wkt_b):
+    a, b = osr.SpatialReference(), osr.SpatialReference()
+    a.ImportFromWkt(wkt_a)
+    b.ImportFromWkt(wkt_b)
+    return bool(a.IsSame(b))
+
+
+def check_output(out, dem_path, metric, z_factor, row_spacing, col_spacing):
+    """The written ratings equal rate_dem on the DEM with the expected spacing."""
+    z, valid, gt, wkt = read_dem(dem_path)
+    row, col, out_gt, out_wkt, meta = read_ratings(out)
+    assert row.shape == z.shape
+    np.testing.assert_allclose(out_gt, gt, rtol=0, atol=1e-9 * max(1.0, abs(gt[1])))
+    if wkt:
+        assert same_crs(out_wkt, wkt)
+    # nodata exactly where the DEM has nodata
+    np.testing.assert_array_equal(np.isnan(row), ~valid)
+    np.testing.assert_array_equal(np.isnan(col), ~valid)
+    want_row, want_col = rating.rate_dem(z, valid, metric, row_spacing, col_spacing, z_factor)
+    np.testing.assert_allclose(row, want_row, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(col, want_col, rtol=1e-12, atol=0)
+    # something was rated (guards against an all-zero result passing trivially)
+    assert np.nanmax(np.abs(row)) > 0 and np.nanmax(np.abs(col)) > 0
+    assert meta.get("TERRAIN_SKETCH_METRIC")
+    return row, col
+
+
+def md5(path):
+    return hashlib.md5(open(path, "rb").read()).hexdigest()
+
+
+@pytest.fixture()
+def run_alg(terrain_sketch_provider):
+    """processing.run on the algorithm with every parameter given."""
+    import processing
+
+    def run(dem, out, metric=0, z_factor=1.0, band=1, feedback=None):
+        params = {"INPUT": str(dem), "BAND": band, "METRIC": metric, "Z_FACTOR": z_factor,
+                  "OUTPUT": str(out)}
+        return processing.run(ALG, params, feedback=feedback)
+
+    return run
+
+
+def terrain(rows, cols, seed=1, integer=True):
+    """A rough synthetic terrain: hills plus noise (integers like USGS/SRTM DEMs)."""
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:rows, 0:cols]
+    z = (300 + 80 * np.sin(x / 3.0) * np.cos(y / 4.0) + 40 * np.sin((x + y) / 5.0)
+         + rng.normal(0, 6, (rows, cols)))
+    return np.round(z).astype(np.int16) if integer else z
+
+
+# ------------------------------------------------------------------------------ synthetic DEMs
+
+
+@pytest.mark.parametrize("metric", [0, 1, 2])
+def test_projected_metres_with_nodata(run_alg, write_dem, tmp_path, metric):
+    """Non-square 30 x 20 m cells, nodata holes: values, grid, CRS and nodata of the output."""
+    z = terrain(23, 31)
+    z[5, 7] = z[12, 0] = z[0, 30] = -9999
+    z[17, 10:14] = -9999
+    dem = write_dem(tmp_path / "dem.tif", z, (400000, 30, 0, 3800000, 0, -20), 32611, -9999)
+    before = md5(dem)
+    out = tmp_path / "out" / "ratings.tif"
+    result = run_alg(dem, out, metric=metric)
+    assert result["OUTPUT"] == str(out)
+    check_output(out, dem, metric, 1.0, 30.0, 20.0)
+    assert md5(dem) == before
+    # QGIS itself leaves dem.tif.aux.xml (GDAL statistics) beside any raster it opened
+    assert sorted(f for f in os.listdir(tmp_path) if not f.endswith(".aux.xml")) == \
+        ["dem.tif", "out"]
+    assert os.listdir(tmp_path / "out") == ["ratings.tif"]  # no temporary file left
+
+
+def test_z_factor_scales_area_ratings(run_alg, write_dem, tmp_path):
+    z = terrain(15, 17, seed=4)
+    dem = write_dem(tmp_path / "dem.tif", z, (1000, 10, 0, 5000, 0, -10), 32633)
+    run_alg(dem, tmp_path / "a.tif", z_factor=1.0)
+    run_alg(dem, tmp_path / "b.tif", z_factor=0.3048)
+    check_output(tmp_path / "b.tif", dem, 0, 0.3048, 10.0, 10.0)
+    a, b = read_ratings(tmp_path / "a.tif")[0], read_ratings(tmp_path / "b.tif")[0]
+    np.testing.assert_allclose(b, a * 0.3048, rtol=1e-12)
+
+
+def test_float_dem_with_nan_nodata(run_alg, write_dem, tmp_path):
+    z = terrain(12, 14, integer=False).astype(np.float32)
+    z[3, 3] = np.nan
+    z[6, :5] = np.nan
+    dem = write_dem(tmp_path / "dem.tif", z, (0, 25, 0, 0, 0, -25), 32618, float("nan"))
+    out = tmp_path / "r.tif"
+    run_alg(dem, out, metric=1)
+    row, _ = check_output(out, dem, 1, 1.0, 25.0, 25.0)
+    assert np.isnan(row[3, 3]) and np.isnan(row[6, :5]).all() and not np.isnan(row[6, 5])
+
+
+def test_existing_output_is_replaced(run_alg, write_dem, tmp_path):
+    z = terrain(9, 9, seed=3)
+    dem = write_dem(tmp_path / "dem.tif", z, (0, 30, 0, 0, 0, -30), 32611)
+    out = tmp_path / "r.tif"
+    out.write_bytes(b"stale")
+    run_alg(dem, out)
+    check_output(out, dem, 0, 1.0, 30.0, 30.0)
+
+
+# ------------------------------------------------------------------------------ spacing passed to the core
+
+
+@pytest.fixture()
+def spy(monkeypatch):
+    """Replace rate_dem by a recorder that returns recognisable arrays (no rating done)."""
+    calls = []
+
+    def fake_rate_dem(dem, valid=None, metric=0, row_spacing=1.0, col_spacing=1.0,
+                      z_factor=1.0, progress=None):
+        calls.append(dict(dem=np.array(dem), valid=np.array(valid), metric=metric,
+                          row_spacing=np.array(row_spacing, dtype=float),
+                          col_spacing=float(col_spacing), z_factor=z_factor))
+        if progress is not None and progress(0.5) is False:
+            raise Cancelled()
+        r = np.where(valid, 1.0, np.nan)
+        return r, 2 * r
+
+    monkeypatch.setattr(rating, "rate_dem", fake_rate_dem)
+    return calls
+
+
+@pytest.mark.parametrize("epsg, metres_per_unit", [
+    (32611, 1.0),  # WGS 84 / UTM 11N, metres
+    (2222, 0.3048),  # NAD83 / Arizona East (ft): international feet
+    (2227, US_SURVEY_FOOT),  # NAD83 / California zone 3 (ftUS)
+])
+def test_projected_spacing(run_alg, write_dem, tmp_path, spy, epsg, metres_per_unit):
+    z = terrain(6, 8)
+    dem = write_dem(tmp_path / "dem.tif", z, (2000, 100, 0, 9000, 0, -50), epsg)
+    out = tmp_path / "r.tif"
+    run_alg(dem, out, metric=2, z_factor=0.5)
+    (call,) = spy
+    np.testing.assert_allclose(call["row_spacing"], 100 * metres_per_unit, rtol=1e-12)
+    np.testing.assert_allclose(call["col_spacing"], 50 * metres_per_unit, rtol=1e-12)
+    assert call["metric"] == 2 and call["z_factor"] == 0.5
+    np.testing.assert_array_equal(call["dem"], z.astype(np.float64))
+    assert call["valid"].all()
+    row, col, gt, wkt, _ = read_ratings(out)
+    assert np.all(row == 1) and np.all(col == 2)  # band 1 rows, band 2 columns
+    assert gt == (2000, 100, 0, 9000, 0, -50)
+
+
+def test_no_crs_takes_map_units_as_metres(run_alg, write_dem, tmp_path, spy):
+    dem = write_dem(tmp_path / "dem.tif", terrain(5, 5), (0, 10, 0, 100, 0, -10), None)
+    run_alg(dem, tmp_path / "r.tif")
+    assert float(spy[0]["row_spacing"]) == 10 and spy[0]["col_spacing"] == 10
+
+
+def test_geographic_spacing_per_row(run_alg, write_dem, tmp_path, spy):
+    z = terrain(40, 30)
+    gt = (-72.0, 3 / 3600, 0, 45.0, 0, -3 / 3600)
+    dem = write_dem(tmp_path / "dem.tif", z, gt, 4326)
+    run_alg(dem, tmp_path / "r.tif")
+    (call,) = spy
+    want_rows, want_col = expected_geographic_spacing(gt, 40)
+    assert call["row_spacing"].shape == (40,)
+    np.testing.assert_allclose(call["row_spacing"], want_rows, rtol=1e-12)
+    np.testing.assert_allclose(call["col_spacing"], want_col, rtol=1e-12)
+    # northern rows are narrower; at 45 deg 3" of longitude is about 65.6 m, of latitude 92.6 m
+    assert np.all(np.diff(call["row_spacing"]) > 0)
+    assert 65.4 < call["row_spacing"][0] < 65.8 and 92.4 < call["col_spacing"] < 92.8
+
+
+def test_geographic_spacing_matches_geodesics():
+    """The WGS 84 formulas above agree with geodesic distances (pyproj) over one cell."""
+    pyproj = pytest.importorskip("pyproj")
+    geod = pyproj.Geod(ellps="WGS84")
+    gt = (10.0, 3 / 3600, 0, -20.0, 0, -3 / 3600)
+    rows, col = expected_geographic_spacing(gt, 5)
+    lat0 = -20.0 - 0.5 / 1200
+    _, _, east_west = geod.inv(10.0, lat0, 10.0 + 1 / 1200, lat0)
+    assert rows[0] == pytest.approx(east_west, rel=1e-8)
+    lat_c = -20.0 - 2.5 / 1200
+    _, _, north_south = geod.inv(10.0, lat_c + 0.5 / 1200, 10.0, lat_c - 0.5 / 1200)
+    assert col == pytest.approx(north_south, rel=1e-8)
+
+
+# ------------------------------------------------------------------------------ cancel and failure
+
+
+def test_cancel_in_the_core_leaves_no_file(run_alg, write_dem, tmp_path, spy):
+    from qgis.core import QgsProcessingException, QgsProcessingFeedback
+
+    dem = write_dem(tmp_path / "dem.tif", terrain(10, 10), (0, 30, 0, 0, 0, -30), 32611)
+    feedback = QgsProcessingFeedback()
+    feedback.progressChanged.connect(lambda p: feedback.cancel() if p > 10 else None)
+    out = tmp_path / "out" / "r.tif"
+    with pytest.raises(QgsProcessingException, match="Cancelled"):
+        run_alg(dem, out, feedback=feedback)
+    assert len(spy) == 1
+    assert not out.exists()
+    assert not (tmp_path / "out").exists() or os.listdir(tmp_path / "out") == []
+
+
+def test_cancel_with_the_real_core_leaves_no_file(run_alg, write_dem, tmp_path):
+    """A feedback that turns cancelled once rating has started: no output, no temporary."""
+    from qgis.core import QgsProcessingException, QgsProcessingFeedback
+
+    dem = write_dem(tmp_path / "dem.tif", terrain(120, 120), (0, 30, 0, 0, 0, -30), 32611)
+    feedback = QgsProcessingFeedback()
+    feedback.progressChanged.connect(lambda p: feedback.cancel() if p >= 5 else None)
+    (tmp_path / "out").mkdir()
+    with pytest.raises(QgsProcessingException, match="Cancelled"):
+        run_alg(dem, tmp_path / "out" / "r.tif", feedback=feedback)
+    assert os.listdir(tmp_path / "out") == []
+
+
+def test_failure_in_the_core_leaves_no_file(run_alg, write_dem, tmp_path, monkeypatch):
+    def broken(*args, **kwargs):
+        raise RuntimeError("kernel exploded")
+
+    monkeypatch.setattr(rating, "rate_dem", broken)
+    dem = write_dem(tmp_path / "dem.tif", terrain(6, 6), (0, 30, 0, 0, 0, -30), 32611)
+    (tmp_path / "out").mkdir()
+    with pytest.raises(Exception, match="kernel exploded"):
+        run_alg(dem, tmp_path / "out" / "r.tif")
+    assert os.listdir(tmp_path / "out") == []
+
+
+def test_failure_while_writing_leaves_no_file(run_alg, write_dem, tmp_path, monkeypatch):
+    """rate_dem returning the wrong shape makes GDAL's write fail half-way."""
+    monkeypatch.setattr(rating, "rate_dem",
+                        lambda dem, *a, **k: (np.zeros(dem.shape), np.zeros((1, 1))))
+    dem = write_dem(tmp_path / "dem.tif", terrain(6, 6), (0, 30, 0, 0, 0, -30), 32611)
+    (tmp_path / "out").mkdir()
+    with pytest.raises(Exception):
+        run_alg(dem, tmp_path / "out" / "r.tif")
+    assert os.listdir(tmp_path / "out") == []
+
+
+@pytest.mark.parametrize("case", ["1x1", "2x2", "all nodata", "band 2"])
+def test_bad_input_is_refused_clearly(run_alg, write_dem, tmp_path, case):
+    from qgis.core import QgsProcessingException
+
+    band = 1
+    if case == "1x1":
+        z, nodata, match = np.array([[5]], np.int16), None, "1 x 1"
+    elif case == "2x2":
+        z, nodata, match = np.array([[5, 6], [7, 8]], np.int16), None, "2 x 2"
+    elif case == "all nodata":
+        z, nodata, match = np.full((4, 5), -9999, np.int16), -9999, "no valid"
+    else:
+        z, nodata, match, band = terrain(4, 4), None, "[Bb]and", 2
+    dem = write_dem(tmp_path / "dem.tif", z, (0, 30, 0, 0, 0, -30), 32611, nodata)
+    before = md5(dem)
+    (tmp_path / "out").mkdir()
+    with pytest.raises(QgsProcessingException, match=match):
+        run_alg(dem, tmp_path / "out" / "r.tif", band=band)
+    assert os.listdir(tmp_path / "out") == []
+    assert md5(dem) == before
+
+
+def test_missing_input_is_refused(run_alg, tmp_path):
+    from qgis.core import QgsProcessingException
+
+    with pytest.raises(QgsProcessingException):
+        run_alg(tmp_path / "nothing-here.tif", tmp_path / "r.tif")
+    assert not (tmp_path / "r.tif").exists()
+
+
+# ------------------------------------------------------------------------------ qgis_process
+
+
+def run_qgis_process(qgis_process, dem, out, metric, z_factor, band=1):
+    done, answer = qgis_process.run_json(ALG, INPUT=dem, BAND=band, METRIC=metric,
+                                         Z_FACTOR=z_factor, OUTPUT=out)
+    assert done.returncode == 0, f"qgis_process failed:\n{done.stdout}\n{done.stderr}"
+    assert answer is not None, f"no JSON from qgis_process:\n{done.stdout}"
+    assert answer["results"]["OUTPUT"] == str(out)
+    return answer
+
+
+def test_qgis_process_on_a_synthetic_dem(qgis_process, write_dem, tmp_path):
+    z = terrain(21, 25, seed=7)
+    z[4:6, 4:9] = -32768
+    dem = write_dem(tmp_path / "dem.tif", z, (300000, 30, 0, 4000000, 0, -30), 32610, -32768)
+    out = tmp_path / "out.tif"
+    run_qgis_process(qgis_process, dem, out, 2, 1)
+    check_output(out, dem, 2, 1.0, 30.0, 30.0)
+
+
+def test_qgis_process_bad_input_fails_without_file(qgis_process, write_dem, tmp_path):
+    dem = write_dem(tmp_path / "dem.tif", np.full((4, 4), -1, np.int16), (0, 30, 0, 0, 0, -30),
+                    32611, -1)
+    done, _ = qgis_process.run_json(ALG, INPUT=dem, BAND=1, METRIC=0, Z_FACTOR=1,
+                                    OUTPUT=tmp_path / "out.tif")
+    assert done.returncode != 0
+    assert "no valid elevations" in done.stdout + done.stderr
+    assert not (tmp_path / "out.tif").exists()
+
+
+# ------------------------------------------------------------------------------ real DEMs
+
+
+def test_real_projected_dem(shared_data, run_alg, tmp_path):
+    """Big Tujunga, SRTM 1" resampled to 30 m UTM 11N."""
+    dem = shared_data / "real" / "bigtujunga_crop600.tif"
+    _, _, gt, _ = read_dem(dem)
+    out = tmp_path / "bigtujunga_ratings.tif"
+    run_alg(dem, out, metric=0)
+    check_output(out, dem, 0, 1.0, abs(gt[1]), abs(gt[5]))
+
+
+def test_real_geographic_dem(shared_data, run_alg, tmp_path):
+    """A 240 x 160 window of the SRTM3 tile N44W072 (3", WGS 84), spacing per row."""
+    crop = tmp_path / "n44w072_crop.tif"
+    subprocess.run(["gdal_translate", "-q", "-srcwin", "500", "300", "240", "160",
+                    str(shared_data / "real" / "N44W072.hgt"), str(crop)], check=True)
+    _, _, gt, _ = read_dem(crop)
+    rows, col = expected_geographic_spacing(gt, 160)
+    out = tmp_path / "ratings.tif"
+    run_alg(crop, out, metric=0)
+    check_output(out, crop, 0, 1.0, rows, col)
+
+
+def test_real_dem_in_feet_through_qgis_process(shared_data, qgis_process, tmp_path):
+    """USGS 7.5' DEM (NAD27 UTM 10N, 30 m cells), elevations in feet, nodata collar."""
+    dem = shared_data / "real" / "sanfranciscos.dem"
+    z, valid, gt, _ = read_dem(dem)
+    assert (~valid).any() and valid.any()  # the collar is there
+    out = tmp_path / "sf_ratings.tif"
+    answer = run_qgis_process(qgis_process, dem, out, 0, 0.3048)
+    row, col = check_output(out, dem, 0, 0.3048, abs(gt[1]), abs(gt[5]))
+    assert np.isnan(row[0, 0]) and not valid[0, 0]
+    assert answer["algorithm_details"]["id"] == ALG
+
+
+def test_real_geographic_dem_through_qgis_process(shared_data, qgis_process, tmp_path):
+    crop = tmp_path / "crop.tif"
+    subprocess.run(["gdal_translate", "-q", "-srcwin", "0", "0", "150", "120",
+                    str(shared_data / "real" / "N44W072.hgt"), str(crop)], check=True)
+    _, _, gt, _ = read_dem(crop)
+    rows, col = expected_geographic_spacing(gt, 120)
+    out = tmp_path / "r.tif"
+    # Douglas-Peucker here: its ordering is exact on cell indices.  The perpendicular-distance
+    # ordering depends on the spacing in floating point (near-ties on integer DEMs flip when the
+    # spacing moves by one ulp), so it is compared only where the spacing is exact (above).
+    run_qgis_process(qgis_process, crop, out, 2, 1)
+    check_output(out, crop, 2, 1.0, rows, col)
