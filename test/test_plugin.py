@@ -172,3 +172,50 @@ def test_qgis_process_help(qgis_process):
     assert done.returncode == 0, done.stderr
     for name in ("INPUT", "BAND", "METRIC", "Z_FACTOR", "OUTPUT"):
         assert f"{name}:" in done.stdout
+
+
+# ------------------------------------------------------------------------------ modeller
+
+
+def test_ratecells_runs_inside_a_model(terrain_sketch_provider, write_dem, tmp_path):
+    """The graphical modeller's model algorithm can hold and run ratecells."""
+    import numpy as np
+    from osgeo import gdal
+    from qgis.core import (
+        QgsProcessingContext,
+        QgsProcessingFeedback,
+        QgsProcessingModelAlgorithm,
+        QgsProcessingModelChildAlgorithm,
+        QgsProcessingModelChildParameterSource,
+        QgsProcessingModelOutput,
+        QgsProcessingModelParameter,
+        QgsProcessingParameterRasterLayer,
+    )
+
+    z = (np.add.outer(np.arange(8), np.arange(9)) % 5 * 10).astype(np.int16)
+    dem = write_dem(tmp_path / "dem.tif", z, (0, 30, 0, 0, 0, -30), 32611)
+
+    model = QgsProcessingModelAlgorithm("rate a dem", "tests")
+    model.addModelParameter(QgsProcessingParameterRasterLayer("DEM", "DEM"),
+                            QgsProcessingModelParameter("DEM"))
+    child = QgsProcessingModelChildAlgorithm("terrainsketch:ratecells")
+    child.setChildId("rate")
+    child.addParameterSources("INPUT", [QgsProcessingModelChildParameterSource
+                                        .fromModelParameter("DEM")])
+    for name, value in (("BAND", 1), ("METRIC", 0), ("Z_FACTOR", 1.0)):
+        child.addParameterSources(name, [QgsProcessingModelChildParameterSource
+                                         .fromStaticValue(value)])
+    output = QgsProcessingModelOutput("RATINGS", "Ratings")
+    output.setChildId("rate")
+    output.setChildOutputName("OUTPUT")
+    child.setModelOutputs({"RATINGS": output})
+    model.addChildAlgorithm(child)
+    model.updateDestinationParameters()
+    assert child.algorithm() is not None
+
+    out = tmp_path / "ratings.tif"
+    context, feedback = QgsProcessingContext(), QgsProcessingFeedback()
+    results, ok = model.run({"DEM": dem, "rate:RATINGS": str(out)}, context, feedback)
+    assert ok
+    ds = gdal.Open(str(out))
+    assert ds.RasterCount == 2 and ds.RasterXSize == 9 and ds.RasterYSize == 8
