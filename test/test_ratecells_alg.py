@@ -409,3 +409,12 @@ def test_real_geographic_dem_through_qgis_process(shared_data, qgis_process, tmp
     # spacing moves by one ulp), so it is compared only where the spacing is exact (above).
     run_qgis_process(qgis_process, crop, out, 2, 1)
     check_output(out, crop, 2, 1.0, rows, col)
+
+
+def test_temporary_output(run_alg, write_dem, tmp_path):
+    """OUTPUT=TEMPORARY_OUTPUT, as the toolbox's default, gives a GeoTIFF in Processing's
+    temporary folder."""
+    dem = write_dem(tmp_path / "dem.tif", terrain(7, 8), (0, 30, 0, 0, 0, -30), 32611)
+    result = run_alg(dem, "TEMPORARY_OUTPUT")
+    assert result["OUTPUT"].endswith(".tif") and os.path.isfile(result["OUTPUT"])
+    check_output(result["OUTPUT"], dem, 0, 1.0, 30.0, 30.0)
