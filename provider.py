@@ -6,6 +6,7 @@ from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QIcon
 
 from .algorithms.rate_cells import RateCells
+from .algorithms.sketch import Sketch
 
 PLUGIN_DIR = os.path.dirname(__file__)
 ICON_PATH = os.path.join(PLUGIN_DIR, "icons", "terrain_sketch.svg")
@@ -45,3 +46,4 @@ class TerrainSketchProvider(QgsProcessingProvider):
 
     def loadAlgorithms(self):  # noqa: N802 (QGIS's name)
         self.addAlgorithm(RateCells())
+        self.addAlgorithm(Sketch())
