@@ -17,13 +17,12 @@ Both are vectorised across profiles, never looping over cells in Python:
   point's area zero or non-zero, so the sequential algorithm removes exactly those first.
 * Douglas-Peucker splits every open section of every profile at once, one tree level per pass.
 
-Two choices where SPEC section 1 is silent, both following the thesis's statement of the
-algorithm (section 3.3.1.1, "use the latter's area instead"):
-
-* the running maximum is kept in magnitude, so it never falls back; a point whose recomputed
-  area becomes exactly zero later in the elimination gets the running maximum as its magnitude
-  (not 0), which keeps ``|rating| > t`` equal to simplification at tolerance t;
-* that point keeps the sign of its last non-zero area.
+A point whose recomputed area becomes exactly zero later in the elimination is rated
+``sign(0) * ... = 0``, literally as SPEC section 1 writes the rule, and the next point's
+monotone bound is then that 0 (its "previously eliminated point").  The thesis's wording
+("use the latter's area instead") would keep the running bound instead; on profiles without
+such exact zeros (any real-valued data) the two agree, and both equal simplification at every
+tolerance.
 
 Areas are computed on cell indices and raw elevations and scaled afterwards (area metric), so
 ties stay exact on integer DEMs.
@@ -172,8 +171,9 @@ def _signed_area(z, a, b, c):
 
 def _distance(area, z, a, c, dx, z_factor):
     """Perpendicular distance in metres of a point with raw area ``area`` from chord a-c."""
-    base = np.hypot(dx * (c - a), z_factor * (z[c] - z[a]))
-    return 2.0 * np.abs(area) * dx * z_factor / base
+    along = dx * (c - a)
+    rise = z_factor * (z[c] - z[a])
+    return 2.0 * (np.abs(area) * dx * z_factor) / np.sqrt(along * along + rise * rise)
 
 
 def _runs(valid):
@@ -246,9 +246,9 @@ def _visvalingam(z, valid, spacing, z_factor, use_distance, report):
         b = rows * width + blk * block + off
         # Monotone rule, per run of valid cells.
         run = run_of[b]
-        mag = np.maximum(key[b], running[run])
-        running[run] = mag
-        out[b] = sign[b] * mag
+        rated = sign[b] * np.maximum(key[b], running[run])
+        running[run] = np.abs(rated)
+        out[b] = rated
         key[b] = np.inf
         a, c = prev[b], nxt[b]
         nxt[a] = c
@@ -258,8 +258,7 @@ def _visvalingam(z, valid, spacing, z_factor, use_distance, report):
         nb = nb[is_cand[nb]]
         nb_prev, nb_next = prev[nb], nxt[nb]
         new_area = _signed_area(zf, nb_prev, nb, nb_next)
-        nonzero = new_area != 0
-        sign[nb] = np.where(nonzero, np.sign(new_area), sign[nb])
+        sign[nb] = np.sign(new_area)
         if use_distance:
             key[nb] = _distance(new_area, zf, nb_prev, nb_next, dx_cell[nb], z_factor)
         else:

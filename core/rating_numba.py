@@ -17,8 +17,9 @@ def _area(z, a, b, c):
 
 @numba.njit(cache=True, inline="always")
 def _dist(area, z, a, c, dx, zf):
-    base = np.hypot(dx * (c - a), zf * (z[c] - z[a]))
-    return 2.0 * np.abs(area) * dx * zf / base
+    along = dx * (c - a)
+    rise = zf * (z[c] - z[a])
+    return 2.0 * (np.abs(area) * dx * zf) / np.sqrt(along * along + rise * rise)
 
 
 @numba.njit(cache=True, inline="always")
@@ -111,9 +112,9 @@ def _vw_run(z, lo, hi, dx, zf, use_distance, out):
         size = _pop(hk, hidx, size)
         if not alive[b - lo] or key[b - lo] != k:
             continue
-        mag = k if k > running else running
-        running = mag
-        out[b] = sign[b - lo] * mag
+        rated = sign[b - lo] * (k if k > running else running)
+        running = np.abs(rated)
+        out[b] = rated
         alive[b - lo] = False
         a = prev[b - lo]
         c = nxt[b - lo]
@@ -124,8 +125,7 @@ def _vw_run(z, lo, hi, dx, zf, use_distance, out):
                 mp = prev[m - lo]
                 mn = nxt[m - lo]
                 ar = _area(z, mp, m, mn)
-                if ar != 0:
-                    sign[m - lo] = np.sign(ar)
+                sign[m - lo] = np.sign(ar)
                 k2 = _dist(ar, z, mp, mn, dx, zf) if use_distance else np.abs(ar)
                 key[m - lo] = k2
                 size = _push(hk, hidx, size, k2, m)
