@@ -21,17 +21,33 @@ SPEC section 1, as read here:
   Finally every rating is multiplied by spacing * z_factor.
 * DISTANCE: the same elimination, but the ordering key is the perpendicular distance in metres
   ``2 |A_m| / |c - a|`` with A_m = A * spacing * z_factor and |c - a| the metric chord length
-  (so the scales enter before the ordering); same sign and monotone rule.
+  (so the scales enter before the ordering); same sign and monotone rule.  The ordering compares
+  exact squared distances (fractions of the float inputs), so exact ties stay ties.
 * DOUGLAS_PEUCKER: split [a, c] at the interior point of largest |A| (first index on ties); its
   rating is ``sign(A) * min(offset, |rating of the point that split the enclosing section|)`` with
   offset = 2 |A_m| / |c - a| in metres; the whole profile's parent magnitude is infinite.
 
 "Rating of the previously eliminated point" is taken literally: the rating just assigned in this
 run (0 for the first elimination of a run).
+
+One case the SPEC text leaves open: an area that becomes exactly 0 only after a neighbour was
+eliminated (a "late zero"; initial zeros all go first, before any non-zero area).  LATE_ZERO
+selects the reading:
+  "zero"      the literal SPEC: sign(0) = 0, so it rates 0 ("points of zero area ... rating 0"),
+              and the next point is clamped against that 0;
+  "previous"  the thesis's VW93 wording ("if its calculated area is less than that of the last
+              point to be eliminated, use the latter's area instead"): magnitude |previous
+              rating|, sign of that point's last non-zero area.  This keeps the ratings monotone,
+              so the kept sets match simplification's Visvalingam; the sign is a guess (an
+              early core/rating.py did this).
+The default is the literal reading; test_rating_profiles pins it with a hand-worked profile.
 """
 import math
+from fractions import Fraction
 
 AREA, DISTANCE, DOUGLAS_PEUCKER = 0, 1, 2
+
+LATE_ZERO = "zero"
 
 
 def _is_nodata(v):
@@ -64,17 +80,36 @@ def _rate_run_visvalingam(z, metric, spacing, z_factor):
     alive = list(range(n))          # the current profile, as run-local indices, in order
     previous = 0.0                  # rating of the previously eliminated point
 
+    exact_z = [Fraction(v) for v in z]
+    exact_scale = Fraction(spacing) * Fraction(z_factor)
+
     def key_and_area(k):
+        """(ordering key, magnitude, signed area on indices) of the point alive[k]."""
         a, b, c = alive[k - 1], alive[k], alive[k + 1]
         area = _area(z, a, b, c)
         if metric == AREA:
-            return abs(area), area
-        return _offset(z, a, c, area, spacing, z_factor), area
+            return abs(area), abs(area), area
+        # Order by the exact squared distance, so that distances which are equal in exact
+        # arithmetic tie (lowest index first) instead of being ordered by rounding noise
+        # (z factor 0.3048 on integer feet makes many such ties).
+        za, zb, zc = exact_z[a], exact_z[b], exact_z[c]
+        twice_area = (zb - za) * (c - a) - (zc - za) * (b - a)
+        chord2 = (Fraction(spacing) * (c - a)) ** 2 + (Fraction(z_factor) * (zc - za)) ** 2
+        return (twice_area * exact_scale) ** 2 / chord2, \
+            _offset(z, a, c, area, spacing, z_factor), area
 
-    keys = [None] * n               # keys[k], areas[k] belong to alive[k]
+    keys = [None] * n               # keys[k], mags[k], areas[k] belong to alive[k]
+    mags = [None] * n
     areas = [None] * n
+    last_sign = [0.0] * n           # sign of each point's last non-zero area (LATE_ZERO)
+
+    def update(k):
+        keys[k], mags[k], areas[k] = key_and_area(k)
+        if areas[k] != 0:
+            last_sign[alive[k]] = _sign(areas[k])
+
     for k in range(1, n - 1):
-        keys[k], areas[k] = key_and_area(k)
+        update(k)
 
     while len(alive) > 2:
         best = 1
@@ -82,15 +117,19 @@ def _rate_run_visvalingam(z, metric, spacing, z_factor):
             if keys[k] < keys[best]:        # strict: the lowest index wins a tie
                 best = k
         area = areas[best]
-        rating = _sign(area) * max(keys[best], abs(previous))
+        if area == 0 and LATE_ZERO == "previous":
+            rating = last_sign[alive[best]] * abs(previous)
+        else:
+            rating = _sign(area) * max(mags[best], abs(previous))
         ratings[alive[best]] = rating
         previous = rating
         del alive[best]
         del keys[best]
+        del mags[best]
         del areas[best]
         for k in (best - 1, best):          # the two neighbours, now at these positions
             if 0 < k < len(alive) - 1:
-                keys[k], areas[k] = key_and_area(k)
+                update(k)
 
     if metric == AREA:
         ratings = [r * spacing * z_factor for r in ratings]
