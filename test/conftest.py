@@ -47,6 +47,33 @@ import subprocess  # noqa: E402
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
+try:
+    import pytest_qgis  # noqa: F401
+except ImportError:
+    # No pytest-qgis (QGIS 3.40 in the trixie chroot: 2.1.0 stops at 3.34 and Debian does not
+    # package it): the same fixtures, as plainly as QGIS allows.
+    @pytest.fixture(scope="session")
+    def qgis_app():
+        from qgis.core import QgsApplication
+
+        app = QgsApplication([], False)
+        app.initQgis()
+        _KEEP.append(app)
+        yield app
+
+    @pytest.fixture(scope="session")
+    def qgis_processing(qgis_app):
+        sys.path.append("/usr/share/qgis/python/plugins")
+        from processing.core.Processing import Processing
+
+        Processing.initialize()
+
+    @pytest.fixture()
+    def qgis_iface(qgis_app):
+        from unittest import mock
+
+        return mock.MagicMock(name="iface")
+
 PROVIDER_ID = "terrainsketch"
 
 
