@@ -4,6 +4,9 @@ Shared by every algorithm that takes a DEM: the band as float64 with its valid m
 grid lies, and the horizontal spacing in metres (SPEC section 1).
 """
 import math
+import os
+import re
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +47,97 @@ else:
 
 def tr(string):
     return QCoreApplication.translate("TerrainSketch", string)
+
+
+# ---------------------------------------------------------------------------------- GDAL, safely
+
+
+def gdal_quietly(function, *args, **kwargs):
+    """``function(*args)`` with GDAL's messages silenced; None where GDAL failed.
+
+    QGIS 3.40's Processing turns gdal.UseExceptions() on for the whole process, 3.22 does not:
+    this gives the same answer either way.
+    """
+    gdal.PushErrorHandler("CPLQuietErrorHandler")
+    try:
+        return function(*args, **kwargs)
+    except RuntimeError:
+        return None
+    finally:
+        gdal.PopErrorHandler()
+
+
+def gdal_error_message():
+    return (gdal.GetLastErrorMsg() or "").strip()
+
+
+def source_path(layer_or_source):
+    """The GDAL dataset name of a raster layer (or source string), without QGIS's options."""
+    source = layer_or_source if isinstance(layer_or_source, str) else layer_or_source.source()
+    return source.split("|")[0]
+
+
+def _has_pam_sidecar(path):
+    return os.path.exists(path + ".aux.xml") or os.path.exists(path + ".aux")
+
+
+@contextmanager
+def no_new_sidecars(path):
+    """Open ``path`` (in this thread) without GDAL writing NAME.aux.xml beside it.
+
+    QGIS computes band statistics when it opens a raster layer and GDAL keeps them in a PAM
+    sidecar, NAME.aux.xml, written into the user's folder.  GDAL_PAM_ENABLED=NO, set for this
+    thread only while the dataset is opened, stops that.  When a sidecar already exists it may
+    hold the nodata value or georeferencing, so it is left enabled to be read (GDAL may then add
+    statistics to it).
+    """
+    disable = bool(path) and os.path.exists(path) and not _has_pam_sidecar(path)
+    if not disable:
+        yield
+        return
+    previous = gdal.GetThreadLocalConfigOption("GDAL_PAM_ENABLED", None)
+    gdal.SetThreadLocalConfigOption("GDAL_PAM_ENABLED", "NO")
+    try:
+        yield
+    finally:
+        gdal.SetThreadLocalConfigOption("GDAL_PAM_ENABLED", previous)
+
+
+def open_gdal(path):
+    """The GDAL raster dataset at ``path`` (read-only, no sidecar written), or None."""
+    with no_new_sidecars(path):
+        return gdal_quietly(gdal.OpenEx, path, gdal.OF_RASTER)
+
+
+_URI_PREFIX = re.compile(r"^[A-Za-z][A-Za-z0-9_]+:")  # GPKG:..., NETCDF:..., HDF5:... (not C:\)
+
+
+def raster_source_problem(name, value, what="DEM"):
+    """Why the string ``value`` of raster parameter ``name`` cannot be read, or None."""
+    path = source_path(value)
+    if open_gdal(path) is not None:
+        return None
+    virtual = path.startswith("/vsi") or _URI_PREFIX.match(path)
+    if not virtual and not os.path.exists(path):
+        return tr("{0}: the file '{1}' does not exist. Give the path of an existing {2} "
+                  "raster (e.g. a GeoTIFF).").format(name, path, what)
+    if os.path.isdir(path):
+        return tr("{0}: '{1}' is a folder, not a raster file. Give the path of a {2} "
+                  "raster.").format(name, path, what)
+    if gdal_quietly(gdal.OpenEx, path, gdal.OF_VECTOR) is not None:
+        return tr("{0}: '{1}' holds vector data (points, lines or polygons), not a raster. "
+                  "Give a {2}: a raster of elevations.").format(name, path, what)
+    return tr("{0}: GDAL cannot read '{1}' as a raster{2}. Give a {3} in a format GDAL reads "
+              "(GeoTIFF, SRTM .hgt, USGS .dem, ASCII grid...).").format(
+                  name, path, ": " + gdal_error_message() if gdal_error_message() else "", what)
+
+
+def load_raster_layer(algorithm, parameters, name, context):
+    """``algorithm.parameterAsRasterLayer`` without leaving a PAM sidecar beside the file."""
+    value = parameters.get(name)
+    path = source_path(value) if isinstance(value, str) else ""
+    with no_new_sidecars(path):
+        return algorithm.parameterAsRasterLayer(parameters, name, context)
 
 
 @dataclass
@@ -99,18 +193,22 @@ def read_band(layer, band, what="DEM"):
     return values, valid
 
 
-def read_dem(layer, band, feedback):
-    """The DEM band, its valid mask and a :class:`DemInfo`; clear errors for unusable DEMs."""
+def read_dem(layer, band, feedback, z_factor=1.0):
+    """The DEM band, its valid mask and a :class:`DemInfo`; clear errors for unusable DEMs and
+    warnings for suspicious ones (parameter names as the algorithms call them)."""
     width, height = layer.width(), layer.height()
+    check_grid(layer, band)
     if max(width, height) < 3:
         raise QgsProcessingException(
-            tr("The DEM has only {0} x {1} cells: rating needs rows or columns of at least 3 "
-               "cells.").format(width, height))
+            tr("INPUT has only {0} x {1} cells: rating needs a row or a column of at least 3 "
+               "cells. Give a larger DEM.").format(width, height))
     dem, valid = read_band(layer, band)
     n_valid = int(valid.sum())
     if n_valid == 0:
-        raise QgsProcessingException(
-            tr("Band {0} of the DEM holds no valid elevations (all nodata).").format(band))
+        raise QgsProcessingException(tr(
+            "INPUT band {0} holds no valid elevations: every cell is nodata{1}. Check the DEM's "
+            "nodata value (Layer Properties > Transparency) or choose another BAND.").format(
+                band, _nodata_note(layer, band)))
     extent = layer.extent()
     x_res = extent.width() / width
     y_res = extent.height() / height
@@ -124,7 +222,170 @@ def read_dem(layer, band, feedback):
     feedback.pushInfo(tr("DEM: {0} columns x {1} rows, cell {2:g} x {3:g} map units, band {4}; "
                          "{5} of {6} cells hold elevations.").format(
                              width, height, x_res, y_res, band, n_valid, dem.size))
-    return dem, valid, DemInfo(width, height, x_res, y_res, geotransform, metres, how)
+    info = DemInfo(width, height, x_res, y_res, geotransform, metres, how)
+    warn_about_values(layer, band, dem, valid, feedback)
+    warn_about_units(layer, band, z_factor, feedback)
+    if layer.crs().isValid() and layer.crs().isGeographic():
+        check_geographic_extent(info)
+    return dem, valid, info
+
+
+_COLOUR_BANDS = {
+    gdal.GCI_RedBand: "red", gdal.GCI_GreenBand: "green", gdal.GCI_BlueBand: "blue",
+    gdal.GCI_AlphaBand: "alpha (transparency)", gdal.GCI_PaletteIndex: "palette index",
+    gdal.GCI_HueBand: "hue", gdal.GCI_SaturationBand: "saturation",
+    gdal.GCI_LightnessBand: "lightness", gdal.GCI_CyanBand: "cyan",
+    gdal.GCI_MagentaBand: "magenta", gdal.GCI_YellowBand: "yellow",
+    gdal.GCI_BlackBand: "black (CMYK)", gdal.GCI_YCbCr_YBand: "luma",
+    gdal.GCI_YCbCr_CbBand: "chroma", gdal.GCI_YCbCr_CrBand: "chroma",
+}
+
+
+def check_grid(layer, band):
+    """Refuse rasters the method cannot use as they are: rotated grids, colour images."""
+    if layer.providerType() != "gdal":
+        return
+    dataset = open_gdal(source_path(layer))
+    if dataset is None:
+        return
+    geotransform = dataset.GetGeoTransform()
+    if geotransform[2] != 0 or geotransform[4] != 0:
+        raise QgsProcessingException(tr(
+            "INPUT has a rotated or sheared grid (geotransform terms {0:g} and {1:g}); the "
+            "profiles must run along rows and columns of a north-up grid. Warp the DEM to a "
+            "north-up grid first (Raster > Projections > Warp, or gdalwarp).").format(
+                geotransform[2], geotransform[4]))
+    if (dataset.RasterXSize, dataset.RasterYSize) != (layer.width(), layer.height()):
+        raise QgsProcessingException(tr(
+            "INPUT's grid ({0} x {1} cells) is not north-up and QGIS reads it resampled ({2} x "
+            "{3}). Warp the DEM to a north-up grid first (gdalwarp).").format(
+                dataset.RasterXSize, dataset.RasterYSize, layer.width(), layer.height()))
+    if 1 <= band <= dataset.RasterCount:
+        colour = _COLOUR_BANDS.get(dataset.GetRasterBand(band).GetColorInterpretation())
+        if colour is not None:
+            raise QgsProcessingException(tr(
+                "INPUT band {0} is the {1} channel of a colour image, not elevations. Give a "
+                "DEM: a raster whose band holds heights (e.g. a GeoTIFF from SRTM or a "
+                "national survey).").format(band, colour))
+
+
+def _nodata_note(layer, band):
+    provider = layer.dataProvider()
+    if 1 <= band <= layer.bandCount() and provider.sourceHasNoDataValue(band) \
+            and provider.useSourceNoDataValue(band):
+        return tr(" (its nodata value is {0:g})").format(provider.sourceNoDataValue(band))
+    return ""
+
+
+# Beyond this many metres of relief the values cannot be elevations in metres (Earth's largest
+# relief, the Himalaya from their foothills, is under 9 km).
+MAX_PLAUSIBLE_RELIEF_M = 9000.0
+
+
+def warn_about_values(layer, band, dem, valid, feedback):
+    """Warnings for values that are read in a way the user may not expect."""
+    infinite = int(np.count_nonzero(np.isinf(dem)))
+    provider = layer.dataProvider()
+    nodata = None
+    if provider.sourceHasNoDataValue(band) and provider.useSourceNoDataValue(band):
+        nodata = provider.sourceNoDataValue(band)
+    nan = int(np.count_nonzero(np.isnan(dem)))
+    if infinite or (nan and not (nodata is not None and math.isnan(nodata))):
+        feedback.pushWarning(tr(
+            "INPUT holds {0} NaN and {1} infinite values: they are treated as nodata.")
+            .format(nan, infinite))
+    low, high = float(dem[valid].min()), float(dem[valid].max())
+    if nodata is not None and math.isfinite(nodata) and low < nodata < high:
+        n = int(np.count_nonzero(np.isfinite(dem) & ~valid))
+        feedback.pushWarning(tr(
+            "INPUT's nodata value {0:g} lies within its elevations ({1:g} to {2:g}): every cell "
+            "equal to {0:g} ({3} cells) is treated as nodata, also where it is a real "
+            "elevation. If {0:g} is a real elevation in this DEM, clear or change the nodata "
+            "value (Layer Properties > Transparency, or gdal_edit -unsetnodata).").format(
+                nodata, low, high, n))
+    if low == high:
+        feedback.pushWarning(tr(
+            "INPUT is flat (every elevation is {0:g}): every rating is 0 and a sketch has no "
+            "strokes.").format(low))
+    if layer.width() < 3 or layer.height() < 3:
+        feedback.pushWarning(tr(
+            "INPUT has {0} x {1} cells: profiles of fewer than 3 cells have no interior cell, "
+            "so their ratings are all 0.").format(layer.width(), layer.height()))
+
+
+_FEET = ("ft", "foot", "feet", "us-ft", "ftus", "us survey foot", "us_survey_foot",
+         "international foot", "foot_us")
+_METRES = ("m", "metre", "meter", "metres", "meters")
+
+
+def vertical_unit(layer, band):
+    """(unit name, metres per unit or None) of the elevations as GDAL reports them: the band's
+    unit type, else the vertical part of a compound CRS; ('', None) when nothing says."""
+    if layer.providerType() != "gdal":
+        return "", None
+    dataset = open_gdal(source_path(layer))
+    if dataset is None or not 1 <= band <= dataset.RasterCount:
+        return "", None
+    unit = (dataset.GetRasterBand(band).GetUnitType() or "").strip()
+    if unit.lower() in _FEET:
+        return unit, 0.3048
+    if unit.lower() in _METRES:
+        return unit, 1.0
+    srs = gdal_quietly(dataset.GetSpatialRef)
+    if srs is not None and srs.IsCompound():
+        factor = gdal_quietly(srs.GetTargetLinearUnits, "VERT_CS")
+        if factor:
+            return srs.GetAttrValue("VERT_CS|UNIT") or "{0:g} m".format(factor), float(factor)
+    return unit, None
+
+
+def warn_about_units(layer, band, z_factor, feedback):
+    unit, metres = vertical_unit(layer, band)
+    if metres is not None and abs(metres - 0.3048) < 1e-4 and abs(z_factor - 1.0) < 1e-12:
+        feedback.pushWarning(tr(
+            "INPUT's elevations are in feet (GDAL reports the unit '{0}') but Z_FACTOR is 1: "
+            "the ratings and the drawing take them as metres, 3.28 times too high. Set Z_FACTOR "
+            "to 0.3048 (feet) or 0.3048006 (US survey feet).").format(unit))
+    elif metres == 1.0 and abs(z_factor - 1.0) > 1e-12:
+        feedback.pushWarning(tr(
+            "INPUT's elevations are in metres (GDAL reports '{0}') but Z_FACTOR is {1:g}: "
+            "leave Z_FACTOR at 1 unless you mean to exaggerate.").format(unit, z_factor))
+
+
+def warn_about_relief(info, dem, valid, z_factor, row_spacing, col_spacing, feedback):
+    """Warn when the relief, in metres after Z_FACTOR, cannot be real for the DEM's extent."""
+    relief = float(dem[valid].max() - dem[valid].min()) * z_factor
+    east_west = float(np.max(np.atleast_1d(row_spacing))) * info.width
+    north_south = float(col_spacing) * info.height
+    extent = max(east_west, north_south)
+    if relief > MAX_PLAUSIBLE_RELIEF_M:
+        feedback.pushWarning(tr(
+            "INPUT's relief is {0:.0f} m after Z_FACTOR {1:g}, more than any relief on Earth: "
+            "the elevations are probably not in metres. Set Z_FACTOR to convert them (0.3048 "
+            "for feet, 0.1 for decimetres, 0.01 for centimetres).").format(relief, z_factor))
+    elif relief > extent:
+        feedback.pushWarning(tr(
+            "INPUT's relief ({0:.4g} m after Z_FACTOR {1:g}) exceeds its horizontal extent "
+            "({2:.4g} m): slopes steeper than 45 degrees everywhere are implausible. Check the "
+            "DEM's CRS (degrees taken as metres?) and Z_FACTOR (elevations in feet or "
+            "centimetres?).").format(relief, z_factor, extent))
+
+
+def check_geographic_extent(info):
+    """A geographic grid must lie within the poles and span at most 360 degrees."""
+    north = info.geotransform[3]
+    south = north - info.height * info.y_res
+    slack = 1e-9 * max(1.0, info.y_res)
+    if north > 90.0 + slack or south < -90.0 - slack:
+        raise QgsProcessingException(tr(
+            "INPUT is in geographic coordinates but reaches latitude {0:g}, beyond the poles: "
+            "its CRS or georeferencing is wrong. Assign the right CRS (Layer Properties > "
+            "Source) or fix the geotransform.").format(north if north > 90 else south))
+    if info.width * info.x_res > 360.0 + slack:
+        raise QgsProcessingException(tr(
+            "INPUT is in geographic coordinates but spans {0:g} degrees of longitude, more "
+            "than the whole Earth: its CRS or georeferencing is wrong.").format(
+                info.width * info.x_res))
 
 
 def spacing_in_metres(layer, info, feedback):
@@ -139,6 +400,18 @@ def spacing_in_metres(layer, info, feedback):
             "central latitude {4:.6f} deg.").format(
                 crs.authid() or crs.description(), row_spacing[0], row_spacing[-1],
                 col_spacing, y_max - 0.5 * info.height * info.y_res))
+        narrowest = int(np.argmin(row_spacing))
+        if row_spacing[narrowest] < col_spacing / 10.0:
+            feedback.pushWarning(tr(
+                "Near latitude {0:.4f} deg the cells are {1:.3g} m wide east-west but {2:.3g} m "
+                "north-south: profiles along rows there are squeezed. Near the poles, reproject "
+                "the DEM to a polar CRS (e.g. EPSG:3413 or EPSG:3031) for a faithful "
+                "sketch.").format(y_max - (narrowest + 0.5) * info.y_res,
+                                  row_spacing[narrowest], col_spacing))
+        if info.geotransform[0] < -180.0 or info.geotransform[0] + info.width * info.x_res > 180.0:
+            feedback.pushInfo(tr(
+                "The DEM crosses the antimeridian: its longitudes beyond +/-180 deg are kept as "
+                "they are, so the profiles stay continuous."))
         return row_spacing, col_spacing
     row_spacing = info.x_res * info.metres_per_unit
     col_spacing = info.y_res * info.metres_per_unit
@@ -149,6 +422,15 @@ def spacing_in_metres(layer, info, feedback):
     if not (row_spacing > 0 and col_spacing > 0):
         raise QgsProcessingException(tr("The DEM's cell size is not positive."))
     return row_spacing, col_spacing
+
+
+def prepare_dem(layer, band, z_factor, feedback):
+    """(dem, valid, info, row_spacing, col_spacing): :func:`read_dem`, the spacing in metres
+    and the plausibility warnings that need both."""
+    dem, valid, info = read_dem(layer, band, feedback, z_factor)
+    row_spacing, col_spacing = spacing_in_metres(layer, info, feedback)
+    warn_about_relief(info, dem, valid, z_factor, row_spacing, col_spacing, feedback)
+    return dem, valid, info, row_spacing, col_spacing
 
 
 def metres_per_map_unit(crs):
@@ -177,12 +459,13 @@ def metres_per_map_unit(crs):
     return factor, tr("{0}, {1} m per unit").format(name, factor)
 
 
-def read_rating(rating_layer, dem_layer, valid, metric, feedback):
+def read_rating(rating_layer, dem_layer, valid, metric, feedback, z_factor=None):
     """Row and column ratings from a ``ratecells`` output for the same grid as the DEM."""
     if rating_layer.bandCount() != 2:
         raise QgsProcessingException(tr(
             "RATING must be the two-band output of 'Rate cells' (row and column rating); this "
-            "raster has {0} band(s).").format(rating_layer.bandCount()))
+            "raster has {0} band(s). Rate the DEM with 'Rate cells' or leave RATING "
+            "empty.").format(rating_layer.bandCount()))
     if (rating_layer.width(), rating_layer.height()) != (dem_layer.width(), dem_layer.height()):
         raise QgsProcessingException(tr(
             "RATING has {0} x {1} cells but the DEM {2} x {3}: rate this DEM with 'Rate cells' "
@@ -205,11 +488,21 @@ def read_rating(rating_layer, dem_layer, valid, metric, feedback):
             "RATING has nodata where the DEM has elevations: those cells are left out."))
     row[~valid] = np.nan
     col[~valid] = np.nan
-    dataset = gdal.OpenEx(rating_layer.source().split("|")[0], gdal.OF_RASTER)
+    dataset = open_gdal(source_path(rating_layer))
     made_with = dataset.GetMetadataItem("TERRAIN_SKETCH_METRIC") if dataset else None
     if made_with and made_with != METRIC_KEYS[metric]:
         feedback.pushWarning(tr(
             "RATING was made with the metric {0} but METRIC asks for {1}: the ratings are used "
             "as they are (tolerances are in their units).").format(made_with, METRIC_KEYS[metric]))
+    made_z = dataset.GetMetadataItem("TERRAIN_SKETCH_Z_FACTOR") if dataset else None
+    try:
+        made_z = float(made_z) if made_z else None
+    except ValueError:
+        made_z = None
+    if made_z is not None and z_factor is not None and abs(made_z - z_factor) > 1e-12 * z_factor:
+        feedback.pushWarning(tr(
+            "RATING was made with Z_FACTOR {0:g} but Z_FACTOR is {1:g} now: the ratings are "
+            "used as they are; rate the DEM again with Z_FACTOR {1:g} if that is what you "
+            "mean.").format(made_z, z_factor))
     feedback.pushInfo(tr("Using the ratings of {0}.").format(rating_layer.source()))
     return row, col

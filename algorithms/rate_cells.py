@@ -6,13 +6,11 @@ column rating (profiles north to south); NaN (the bands' nodata value) where the
 """
 import math
 import os
-import uuid
 
 import numpy as np
 from osgeo import gdal
 from qgis.core import (
     QgsCoordinateReferenceSystem,
-    QgsProcessingAlgorithm,
     QgsProcessingException,
     QgsProcessingFeedback,
     QgsProcessingParameterBand,
@@ -27,7 +25,9 @@ from qgis.PyQt.QtGui import QIcon
 
 from ..core import rating
 from ..core.errors import Cancelled
-from .raster_input import METRIC_KEYS, read_dem, spacing_in_metres
+from . import outputs
+from .base import TerrainSketchAlgorithm
+from .raster_input import METRIC_KEYS, gdal_error_message, load_raster_layer, prepare_dem
 
 ICON_PATH = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons", "terrain_sketch.svg")
 
@@ -38,7 +38,7 @@ BAND_DESCRIPTIONS = ("Row rating (profiles west to east)",
                      "Column rating (profiles north to south)")
 
 
-class RateCells(QgsProcessingAlgorithm):
+class RateCells(TerrainSketchAlgorithm):
     INPUT = "INPUT"
     BAND = "BAND"
     METRIC = "METRIC"
@@ -123,7 +123,7 @@ class RateCells(QgsProcessingAlgorithm):
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         if feedback is None:
             feedback = QgsProcessingFeedback()
-        layer = self.parameterAsRasterLayer(parameters, self.INPUT, context)
+        layer = load_raster_layer(self, parameters, self.INPUT, context)
         if layer is None or not layer.isValid():
             raise QgsProcessingException(self.invalidRasterError(parameters, self.INPUT))
         band = self.parameterAsInt(parameters, self.BAND, context)
@@ -137,12 +137,11 @@ class RateCells(QgsProcessingAlgorithm):
             raise QgsProcessingException(
                 self.tr("The Z factor must be a number greater than 0, not {0}.").format(z_factor))
 
-        dem, valid, info = read_dem(layer, band, feedback)
+        dem, valid, info, row_spacing, col_spacing = prepare_dem(layer, band, z_factor, feedback)
         if feedback.isCanceled():
             raise QgsProcessingException(self.tr("Cancelled"))
         feedback.setProgress(5)
 
-        row_spacing, col_spacing = spacing_in_metres(layer, info, feedback)
         feedback.pushInfo(self.tr("Metric: {0}; z factor {1:g}.")
                           .format(METRIC_KEYS[metric], z_factor))
 
@@ -184,18 +183,25 @@ class RateCells(QgsProcessingAlgorithm):
         if driver_name == "GTiff":
             options = ["COMPRESS=DEFLATE", "PREDICTOR=3", "TILED=YES", "BIGTIFF=IF_SAFER"]
 
-        folder = os.path.dirname(os.path.abspath(destination))
-        os.makedirs(folder, exist_ok=True)
-        stem, ext = os.path.splitext(os.path.basename(destination))
-        temporary = os.path.join(folder, ".{0}.{1}.part{2}".format(stem, uuid.uuid4().hex[:8], ext))
+        outputs.make_folder(self.OUTPUT, destination)
+        temporary = outputs.temporary_beside(destination)
+
+        def failed(reason=None):
+            # Name the user's file, not the temporary one, and say why.
+            reason = (reason or gdal_error_message() or self.tr("unknown error"))
+            return QgsProcessingException(self.tr("OUTPUT: could not write '{0}': {1}").format(
+                destination, str(reason).replace(temporary, destination)))
 
         height, width = valid.shape
         geotransform = info.geotransform
+        dataset = None
         try:
-            dataset = driver.Create(temporary, width, height, 2, gdal.GDT_Float64, options)
+            try:
+                dataset = driver.Create(temporary, width, height, 2, gdal.GDT_Float64, options)
+            except RuntimeError as error:  # gdal.UseExceptions() is on (QGIS >= 3.34)
+                raise failed(error) from None
             if dataset is None:
-                raise QgsProcessingException(
-                    self.tr("Could not create '{0}': {1}").format(temporary, gdal.GetLastErrorMsg()))
+                raise failed()
             dataset.SetGeoTransform(geotransform)
             crs = layer.crs()
             if crs.isValid():
@@ -214,20 +220,25 @@ class RateCells(QgsProcessingAlgorithm):
                 out_band.SetDescription(BAND_DESCRIPTIONS[index - 1])
                 out_band.SetNoDataValue(float("nan"))
                 out_band.SetUnitType(METRIC_UNITS[metric])
-                if out_band.WriteArray(values) != 0:
-                    raise QgsProcessingException(
-                        self.tr("Could not write '{0}': {1}")
-                        .format(temporary, gdal.GetLastErrorMsg()))
+                try:
+                    written = out_band.WriteArray(values)
+                except (RuntimeError, ValueError) as error:
+                    raise failed(error) from None
+                if written != 0:
+                    raise failed()
                 if feedback.isCanceled():
-                    raise QgsProcessingException(self.tr("Cancelled"))
-            dataset.FlushCache()
-            dataset = None
+                    raise QgsProcessingException(self.tr("Cancelled: nothing was written."))
+            try:
+                dataset.FlushCache()
+            except RuntimeError as error:
+                raise failed(error) from None
+            if gdal.GetLastErrorType() >= gdal.CE_Failure and gdal_error_message():
+                raise failed()
+            dataset = None  # closes the file: everything is on disk now
             if feedback.isCanceled():
-                raise QgsProcessingException(self.tr("Cancelled"))
-            if os.path.exists(destination):
-                _delete_dataset(driver, destination)
-            if driver.Rename(destination, temporary) != 0:
-                os.replace(temporary, destination)
+                raise QgsProcessingException(self.tr("Cancelled: nothing was written."))
+            # One atomic rename: an existing output is either the old file or the new one.
+            outputs.replace_with(self.OUTPUT, temporary, destination)
         except BaseException:
             dataset = None
             _delete_dataset(driver, temporary)
@@ -241,6 +252,8 @@ def _delete_dataset(driver, path):
     try:
         if os.path.exists(path):
             driver.Delete(path)
+    except RuntimeError:  # gdal.UseExceptions() is on; the loop below still removes it
+        pass
     finally:
         gdal.PopErrorHandler()
     for leftover in (path, path + ".aux.xml"):

@@ -19,7 +19,6 @@ from qgis.core import (
     QgsLineString,
     QgsPointXY,
     QgsProcessing,
-    QgsProcessingAlgorithm,
     QgsProcessingException,
     QgsProcessingMultiStepFeedback,
     QgsProcessingOutputNumber,
@@ -36,7 +35,8 @@ from qgis.PyQt.QtGui import QIcon
 
 from ..core import corecells, rating, sketch, views
 from ..core.errors import Cancelled
-from . import raster_input, styles
+from . import outputs, raster_input, styles
+from .base import TerrainSketchAlgorithm
 from .rate_cells import ICON_PATH
 
 TYPE_LABELS = ("+parallel (silhouettes)", "+orthogonal (ridges and spurs)",
@@ -55,7 +55,7 @@ def stroke_fields():
     return fields
 
 
-class Sketch(QgsProcessingAlgorithm):
+class Sketch(TerrainSketchAlgorithm):
     INPUT = "INPUT"
     BAND = "BAND"
     METRIC = "METRIC"
@@ -213,7 +213,7 @@ class Sketch(QgsProcessingAlgorithm):
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         steps = QgsProcessingMultiStepFeedback(3, feedback)
-        dem_layer = self.parameterAsRasterLayer(parameters, self.INPUT, context)
+        dem_layer = raster_input.load_raster_layer(self, parameters, self.INPUT, context)
         if dem_layer is None or not dem_layer.isValid():
             raise QgsProcessingException(self.invalidRasterError(parameters, self.INPUT))
         band = self.parameterAsInt(parameters, self.BAND, context)
@@ -224,12 +224,12 @@ class Sketch(QgsProcessingAlgorithm):
                 self.tr("Z_FACTOR must be a number greater than 0, not {0}.").format(z_factor))
         params = self._sketch_params(parameters, context)
 
-        dem, valid, info = raster_input.read_dem(dem_layer, band, feedback)
-        row_spacing, col_spacing = raster_input.spacing_in_metres(dem_layer, info, feedback)
-        rating_layer = self.parameterAsRasterLayer(parameters, self.RATING, context)
+        dem, valid, info, row_spacing, col_spacing = raster_input.prepare_dem(
+            dem_layer, band, z_factor, feedback)
+        rating_layer = raster_input.load_raster_layer(self, parameters, self.RATING, context)
         if rating_layer is not None:
             row_rating, col_rating = raster_input.read_rating(rating_layer, dem_layer, valid,
-                                                              metric, feedback)
+                                                              metric, feedback, z_factor)
         else:
             steps.pushInfo(self.tr("Rating the DEM ({0} kernel)...").format(
                 rating.choose_kernel()))
@@ -261,46 +261,47 @@ class Sketch(QgsProcessingAlgorithm):
         steps.setCurrentStep(2)
         self._report(result, params, steps)
 
-        # Everything is computed: write both outputs in one go (no partial output on cancel).
+        # Everything is computed: write both outputs, each to a temporary file that replaces
+        # its destination only once both are complete (no partial output on cancel or error).
         fields = stroke_fields()
-        sink, strokes_id = self.parameterAsSink(
-            parameters, self.OUTPUT_STROKES, context, fields, QgsWkbTypes.Type.LineStringZ,
-            dem_layer.crs())
-        if sink is None:
-            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_STROKES))
-        layout_sink, layout_id = self.parameterAsSink(
-            parameters, self.OUTPUT_LAYOUT, context, fields, QgsWkbTypes.Type.LineString,
-            layout_crs)
-        if layout_sink is None:
-            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_LAYOUT))
-        total = max(len(result.strokes), 1)
-        for n, stroke in enumerate(result.strokes):
-            attributes = [stroke.stroke_type, stroke.profile, stroke.first_cell,
-                          stroke.last_cell, stroke.n_cells, stroke.n_core,
-                          None if stroke.stroke_type == sketch.HORIZON else stroke.max_rating]
-            feature = QgsFeature(fields)
-            feature.setAttributes(attributes)
-            xyz = stroke.map_xyz
-            feature.setGeometry(QgsGeometry(QgsLineString(
-                xyz[:, 0].tolist(), xyz[:, 1].tolist(), xyz[:, 2].tolist())))
-            sink.addFeature(feature, QgsFeatureSink.Flag.FastInsert)
-            for part in stroke.layout_parts:
-                piece = QgsFeature(fields)
-                piece.setAttributes(attributes)
-                piece.setGeometry(QgsGeometry.fromPolylineXY(
-                    [QgsPointXY(x, y) for x, y in part.tolist()]))
-                layout_sink.addFeature(piece, QgsFeatureSink.Flag.FastInsert)
-            if n % 1000 == 0:
-                steps.setProgress(100.0 * n / total)
+        with outputs.StagedSinks(self, parameters, context) as sinks:
+            sink, strokes_id = sinks.open(self.OUTPUT_STROKES, fields,
+                                          QgsWkbTypes.Type.LineStringZ, dem_layer.crs())
+            layout_sink, layout_id = sinks.open(self.OUTPUT_LAYOUT, fields,
+                                                QgsWkbTypes.Type.LineString, layout_crs)
+            total = max(len(result.strokes), 1)
+            for n, stroke in enumerate(result.strokes):
+                attributes = [stroke.stroke_type, stroke.profile, stroke.first_cell,
+                              stroke.last_cell, stroke.n_cells, stroke.n_core,
+                              None if stroke.stroke_type == sketch.HORIZON else stroke.max_rating]
+                feature = QgsFeature(fields)
+                feature.setAttributes(attributes)
+                xyz = stroke.map_xyz
+                feature.setGeometry(QgsGeometry(QgsLineString(
+                    xyz[:, 0].tolist(), xyz[:, 1].tolist(), xyz[:, 2].tolist())))
+                sink.addFeature(feature, QgsFeatureSink.Flag.FastInsert)
+                for part in stroke.layout_parts:
+                    piece = QgsFeature(fields)
+                    piece.setAttributes(attributes)
+                    piece.setGeometry(QgsGeometry.fromPolylineXY(
+                        [QgsPointXY(x, y) for x, y in part.tolist()]))
+                    layout_sink.addFeature(piece, QgsFeatureSink.Flag.FastInsert)
+                if n % 1000 == 0:
+                    steps.setProgress(100.0 * n / total)
+                    if steps.isCanceled():
+                        raise QgsProcessingException(self.tr("Cancelled: nothing was written."))
+            if steps.isCanceled():
+                raise QgsProcessingException(self.tr("Cancelled: nothing was written."))
+            sinks.commit()
         self._dest_ids = [strokes_id, layout_id]
 
-        outputs = {self.OUTPUT_STROKES: strokes_id, self.OUTPUT_LAYOUT: layout_id}
+        results = {self.OUTPUT_STROKES: strokes_id, self.OUTPUT_LAYOUT: layout_id}
         for i, key in enumerate(corecells.TYPE_KEYS):
             s = result.stats[i]
             values = (s.tolerance, s.n_core, s.core_share, s.n_strokes, s.n_stroke_cells)
             for (stat, _), value in zip(STAT_NAMES, values):
-                outputs["{0}_{1}".format(stat, key)] = value
-        return outputs
+                results["{0}_{1}".format(stat, key)] = value
+        return results
 
     def postProcessAlgorithm(self, context, feedback):  # noqa: N802
         styles.style_outputs(self._dest_ids, context, feedback)
@@ -355,6 +356,8 @@ class Sketch(QgsProcessingAlgorithm):
             lon, lat = extent.center().x(), extent.center().y()
             zone = min(max(int((lon + 180.0) // 6.0) + 1, 1), 60)
             epsg = (32600 if lat >= 0 else 32700) + zone
+            if abs(lat) > 84.0:  # UTM stops at 84 N / 80 S: Universal Polar Stereographic
+                epsg = 32661 if lat > 0 else 32761
             layout_crs = QgsCoordinateReferenceSystem("EPSG:{0}".format(epsg))
             transform = QgsCoordinateTransform(crs, layout_crs, context.transformContext())
             corner = transform.transform(QgsPointXY(extent.xMinimum(), extent.yMinimum()))
@@ -382,3 +385,15 @@ class Sketch(QgsProcessingAlgorithm):
                 "{0}: tolerance {1:g}, {2} core cells ({3:.2f} % of the valid cells), {4} "
                 "p-strokes over {5} cells.").format(s.stroke_type, s.tolerance, s.n_core,
                                                   s.core_share, s.n_strokes, s.n_stroke_cells))
+            if s.n_core == 0:
+                key = corecells.TYPE_KEYS[corecells.TYPES.index(s.stroke_type)]
+                feedback.pushWarning(self.tr(
+                    "{0}: no core cells, so no strokes of this type: no rating is beyond the "
+                    "tolerance {1:g}. {2} TOL_{3} to draw some.").format(
+                        s.stroke_type, s.tolerance,
+                        self.tr("Raise the share") if params.tolerance_mode == sketch.SHARE
+                        else self.tr("Lower"), key))
+        if not any(stroke.stroke_type != sketch.HORIZON for stroke in result.strokes):
+            feedback.pushWarning(self.tr(
+                "The sketch has no strokes (at most the horizon): the outputs are valid but "
+                "empty of strokes."))

@@ -1,0 +1,137 @@
+"""The base class of every Terrain Sketch algorithm: parameter checks before anything runs.
+
+QGIS's own checks answer "Incorrect parameter value for X" or "Could not load source layer";
+these say which parameter is wrong, why, and what to do, for every algorithm that derives from
+:class:`TerrainSketchAlgorithm`:
+
+* raster inputs that do not exist, are vector data, or GDAL cannot read;
+* numbers below their minimum or above their maximum, enums out of range;
+* outputs that would overwrite an input, two outputs on one file, outputs in a folder that
+  cannot be written.
+
+Input rasters are opened here (QGIS keeps them in the context for processAlgorithm) without
+GDAL writing NAME.aux.xml beside them (see ``raster_input.no_new_sidecars``).
+"""
+import math
+import os
+
+from qgis.core import (
+    QgsProcessingAlgorithm,
+    QgsProcessingParameterEnum,
+    QgsProcessingParameterNumber,
+    QgsProcessingParameterRasterLayer,
+    QgsProcessingUtils,
+)
+from qgis.PyQt.QtCore import QCoreApplication
+
+from . import outputs, raster_input
+
+
+def tr(string):
+    return QCoreApplication.translate("TerrainSketch", string)
+
+
+def _number(value):
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        return None
+    try:
+        return float(value)
+    except ValueError:
+        return None
+
+
+class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
+    # What each raster parameter should be, for messages ("Give a ... raster").
+    RASTER_KINDS = {"RATING": "rating raster (the output of 'Rate cells')"}
+
+    def checkParameterValues(self, parameters, context):  # noqa: N802 (QGIS's name)
+        problem = self.parameterProblem(parameters, context)
+        if problem:
+            return False, problem
+        return super().checkParameterValues(parameters, context)
+
+    def parameterProblem(self, parameters, context):  # noqa: N802
+        """The first problem with ``parameters`` as a message, or None."""
+        input_paths = {}
+        for definition in self.parameterDefinitions():
+            name = definition.name()
+            value = parameters.get(name)
+            if value is None:
+                continue
+            if isinstance(definition, QgsProcessingParameterRasterLayer):
+                problem = self._raster_problem(name, value, context, input_paths)
+            elif isinstance(definition, QgsProcessingParameterNumber):
+                problem = self._number_problem(definition, value)
+            elif isinstance(definition, QgsProcessingParameterEnum):
+                problem = self._enum_problem(definition, value)
+            else:
+                problem = None
+            if problem:
+                return problem
+        return self._destination_problem(parameters, input_paths)
+
+    def _raster_problem(self, name, value, context, input_paths):
+        if not isinstance(value, str) or not value:
+            return None
+        if QgsProcessingUtils.mapLayerFromString(value, context, False) is not None:
+            return None  # a layer of the project, already open
+        problem = raster_input.raster_source_problem(
+            name, value, self.RASTER_KINDS.get(name, "DEM"))
+        if problem:
+            return problem
+        path = raster_input.source_path(value)
+        input_paths[os.path.realpath(path)] = name
+        # Open it now, as QGIS would in its own check, but without a PAM sidecar; QGIS then
+        # finds it in the context's temporary layers and does not open it again.
+        with raster_input.no_new_sidecars(path):
+            QgsProcessingUtils.mapLayerFromString(value, context, True,
+                                                  QgsProcessingUtils.LayerHint.Raster)
+        return None
+
+    def _number_problem(self, definition, value):
+        number = _number(value)
+        name = definition.name()
+        if number is None:
+            return None  # expressions, properties: QGIS evaluates them
+        if math.isnan(number) or math.isinf(number):
+            return tr("{0} ({1}) must be a finite number, not {2}.").format(
+                name, definition.description(), value)
+        if number < definition.minimum():
+            return tr("{0} ({1}) must be {2:g} or more, not {3:g}.").format(
+                name, definition.description(), definition.minimum(), number)
+        if number > definition.maximum():
+            return tr("{0} ({1}) must be {2:g} or less, not {3:g}.").format(
+                name, definition.description(), definition.maximum(), number)
+        return None
+
+    def _enum_problem(self, definition, value):
+        if definition.allowMultiple():
+            return None
+        number = _number(value)
+        options = definition.options()
+        if number is None or (0 <= number < len(options) and number == int(number)):
+            return None
+        return tr("{0} ({1}) must be one of {2}; not {3}.").format(
+            definition.name(), definition.description(),
+            ", ".join("{0} ({1})".format(i, option) for i, option in enumerate(options)), value)
+
+    def _destination_problem(self, parameters, input_paths):
+        seen = {}
+        for definition in self.destinationParameterDefinitions():
+            name = definition.name()
+            path = outputs.destination_string(parameters.get(name))
+            if not outputs.is_plain_file(path):
+                continue
+            real = os.path.realpath(path)
+            if real in input_paths:
+                return tr("{0} is the same file as {1} ('{2}'): the input would be "
+                          "overwritten. Choose another output file.").format(
+                              name, input_paths[real], path)
+            if real in seen:
+                return tr("{0} and {1} are the same file ('{2}'): choose a file for "
+                          "each.").format(seen[real], name, path)
+            seen[real] = name
+            problem = outputs.folder_problem(name, path)
+            if problem:
+                return problem
+        return None

@@ -1,0 +1,293 @@
+"""Writing outputs so that nothing is ever half-written.
+
+Every file output is written under a temporary name in its destination folder and renamed over
+the destination only when it is complete: a cancelled or failed run leaves no partial file, and
+an existing output is either left as it was or replaced in one step (``os.replace`` is atomic
+within a folder).  Formats made of several files (a shapefile's .shp, .shx, .dbf...) are
+renamed file by file, which is not atomic as a whole.  Destinations that are not plain files
+(TEMPORARY_OUTPUT memory layers, ``ogr:``/``postgres:`` URIs, appending to an existing layer)
+are handed to QGIS unchanged.
+
+Errors name the parameter, the destination path and the reason.
+"""
+import os
+import re
+import tempfile
+import uuid
+
+from qgis.core import (
+    QgsProcessing,
+    QgsProcessingContext,
+    QgsProcessingException,
+    QgsProcessingOutputLayerDefinition,
+    QgsProcessingUtils,
+    QgsProperty,
+    QgsVectorFileWriter,
+)
+from qgis.PyQt import sip
+from qgis.PyQt.QtCore import QCoreApplication, QFileInfo
+
+# Files an older output may have that a new one need not rewrite; left behind they would
+# describe the old data (GDAL's statistics and overviews, a shapefile's spatial index).
+_SHAPEFILE_SIDECARS = (".qix", ".sbn", ".sbx", ".cpg", ".prj", ".qpj")
+_URI = re.compile(r"^[A-Za-z][A-Za-z0-9_]+:")  # memory:, ogr:, postgres:... (not C:\)
+
+
+def tr(string):
+    return QCoreApplication.translate("TerrainSketch", string)
+
+
+def destination_string(value):
+    """The destination of an output parameter value as a string (None for expressions)."""
+    if isinstance(value, QgsProcessingOutputLayerDefinition):
+        value = value.sink
+    if isinstance(value, QgsProperty):
+        if value.propertyType() != QgsProperty.Type.StaticProperty:
+            return None
+        value = value.staticValue()
+    if value is None:
+        return None
+    return str(value)
+
+
+def is_plain_file(destination):
+    if not destination or destination == QgsProcessing.TEMPORARY_OUTPUT:
+        return False
+    return not _URI.match(destination) and "|" not in destination
+
+
+def _existing_ancestor(folder):
+    while folder and not os.path.exists(folder):
+        parent = os.path.dirname(folder)
+        if parent == folder:
+            break
+        folder = parent
+    return folder
+
+
+def folder_problem(name, path):
+    """Why the output ``path`` of parameter ``name`` cannot be written, or None.
+
+    Probes by creating a file, since permissions alone do not tell (root, read-only mounts)."""
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        return tr("{0}: '{1}' is a folder; give a file name for the output.").format(name, path)
+    existing = _existing_ancestor(folder)
+    if not os.path.isdir(existing):
+        return tr("{0}: cannot create the folder '{1}': '{2}' is a file, not a folder. Choose "
+                  "another output path.").format(name, folder, existing)
+    try:
+        handle, probe = tempfile.mkstemp(prefix=".terrain-sketch-probe-", dir=existing)
+    except OSError as error:
+        return tr("{0}: cannot write '{1}': the folder '{2}' is not writable ({3}). Choose a "
+                  "folder you can write to.").format(name, path, existing,
+                                                     error.strerror or error)
+    os.close(handle)
+    os.remove(probe)
+    return None
+
+
+def make_folder(name, path):
+    """Create the folder of output ``path`` if needed; a clear error if that is impossible."""
+    folder = os.path.dirname(os.path.abspath(path))
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as error:
+        raise QgsProcessingException(tr(
+            "{0}: cannot create the folder '{1}' for '{2}': {3}. Choose a folder you can write "
+            "to.").format(name, folder, path, error.strerror or error)) from None
+
+
+def temporary_beside(path):
+    """A fresh name in the folder of ``path`` with the same (complete) suffix, which QGIS and
+    GDAL use to choose the format: 'strokes.gpkg' -> 'strokes~1a2b3c4d.gpkg'."""
+    info = QFileInfo(path)
+    suffix = info.completeSuffix()
+    name = "{0}~{1}".format(info.baseName() or "output", uuid.uuid4().hex[:8])
+    return os.path.join(os.path.dirname(os.path.abspath(path)),
+                        name + ("." + suffix if suffix else ""))
+
+
+def _components(path):
+    """The files of a temporary dataset ``path`` (from :func:`temporary_beside`): itself and
+    the siblings that share its unique stem (a shapefile's .shx, .dbf...)."""
+    folder = os.path.dirname(path)
+    stem = QFileInfo(path).baseName()
+    if "~" not in stem:
+        raise ValueError("not a temporary dataset: {0}".format(path))
+    found = []
+    for entry in os.listdir(folder):
+        if entry == os.path.basename(path) or entry.startswith(stem + "."):
+            found.append(os.path.join(folder, entry))
+    return found
+
+
+def replace_with(name, temporary, destination):
+    """Move the complete dataset ``temporary`` over ``destination``.
+
+    One file: a single atomic os.replace.  Several (shapefile): each renamed in turn."""
+    temp_stem = QFileInfo(temporary).baseName()
+    final_stem = QFileInfo(destination).baseName()
+    folder = os.path.dirname(os.path.abspath(destination))
+    produced = set()
+    try:
+        for part in sorted(_components(temporary)):
+            target = os.path.join(folder, final_stem + os.path.basename(part)[len(temp_stem):])
+            os.replace(part, target)
+            produced.add(target)
+    except OSError as error:
+        raise QgsProcessingException(tr(
+            "{0}: could not replace '{1}': {2}.").format(
+                name, destination, error.strerror or error)) from None
+    stale = [destination + ".aux.xml", destination + ".ovr"]
+    if QFileInfo(destination).suffix().lower() == "shp":
+        stale += [os.path.join(folder, final_stem + ext) for ext in _SHAPEFILE_SIDECARS]
+    for path in stale:
+        if path not in produced and os.path.isfile(path):
+            try:
+                os.remove(path)
+            except OSError:
+                pass
+
+
+def remove_dataset(path):
+    """Remove the files of a partly written dataset; quietly."""
+    if not path or not os.path.isdir(os.path.dirname(os.path.abspath(path))):
+        return
+    for part in _components(path):
+        try:
+            os.remove(part)
+        except OSError:
+            pass
+
+
+class _Sink:
+    """A feature sink whose failures raise, naming the parameter and the destination."""
+
+    def __init__(self, sink, name, destination):
+        self._sink = sink
+        self.name = name
+        self.destination = destination
+
+    def addFeature(self, feature, flags=None):  # noqa: N802 (QGIS's name)
+        ok = self._sink.addFeature(feature) if flags is None else \
+            self._sink.addFeature(feature, flags)
+        if not ok:
+            reason = self._sink.lastError() if hasattr(self._sink, "lastError") else ""
+            raise QgsProcessingException(tr("{0}: could not write a feature to '{1}': {2}")
+                                         .format(self.name, self.destination,
+                                                 reason or tr("unknown error")))
+        return True
+
+    def close(self):
+        sink, self._sink = self._sink, None
+        if sink is None:
+            return
+        error = sink.lastError() if hasattr(sink, "lastError") else ""
+        if sip.ispyowned(sink):
+            sip.delete(sink)  # closes the file now, not when Python gets round to it
+        if error:
+            raise QgsProcessingException(tr("{0}: could not write '{1}': {2}").format(
+                self.name, self.destination, error))
+
+
+class StagedSinks:
+    """Feature sinks for an algorithm's outputs, made final together by :meth:`commit`.
+
+    with StagedSinks(alg, parameters, context) as sinks:
+        strokes, strokes_id = sinks.open("OUTPUT", fields, wkb_type, crs)
+        ... strokes.addFeature(f) ...
+        sinks.commit()
+
+    Leaving the block by an exception (a cancel, a failed write) removes what was written.
+    """
+
+    def __init__(self, algorithm, parameters, context):
+        self.algorithm = algorithm
+        self.parameters = parameters
+        self.context = context
+        self._staged = []  # (handle, temporary, final, name, definition value)
+        self._direct = []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, traceback):
+        if exc_type is not None:
+            self.discard()
+        return False
+
+    def open(self, name, fields, wkb_type, crs):
+        value = self.parameters.get(name)
+        definition = self.algorithm.parameterDefinition(name)
+        destination = destination_string(value)
+        remapping = isinstance(value, QgsProcessingOutputLayerDefinition) and \
+            getattr(value, "useRemapping", lambda: False)()
+        if destination is not None and is_plain_file(destination) and not remapping:
+            if not QFileInfo(destination).completeSuffix():
+                destination += "." + definition.defaultFileExtension()
+            suffix = QFileInfo(destination).completeSuffix()
+            if QgsVectorFileWriter.driverForExtension(suffix):
+                return self._open_staged(name, destination, value, fields, wkb_type, crs)
+        sink, dest_id = self.algorithm.parameterAsSink(self.parameters, name, self.context,
+                                                       fields, wkb_type, crs)
+        if sink is None:
+            raise QgsProcessingException(self.algorithm.invalidSinkError(self.parameters, name))
+        handle = _Sink(sink, name, dest_id)
+        self._direct.append(handle)
+        return handle, dest_id
+
+    def _open_staged(self, name, destination, value, fields, wkb_type, crs):
+        final = os.path.abspath(destination)
+        make_folder(name, final)
+        temporary = temporary_beside(final)
+        options = {}
+        if isinstance(value, QgsProcessingOutputLayerDefinition):
+            options.update(value.createOptions or {})
+        # The layer name QGIS gives a new file (what a GeoPackage's table is called).
+        options["layerName"] = QFileInfo(final).baseName()
+        try:
+            sink, _ = QgsProcessingUtils.createFeatureSink(temporary, self.context, fields,
+                                                           wkb_type, crs, options)
+        except QgsProcessingException as error:
+            remove_dataset(temporary)
+            raise QgsProcessingException(tr("{0}: could not create '{1}': {2}").format(
+                name, final, str(error).replace(temporary, final))) from None
+        if sink is None:
+            remove_dataset(temporary)
+            raise QgsProcessingException(tr("{0}: could not create '{1}'.").format(name, final))
+        handle = _Sink(sink, name, final)
+        self._staged.append((handle, temporary, final, name, value))
+        return handle, final
+
+    def commit(self):
+        """Close every sink and move the staged files over their destinations."""
+        for handle in self._direct:
+            handle.close()
+        for handle, _, _, _, _ in self._staged:
+            handle.close()
+        for _, temporary, final, name, value in self._staged:
+            replace_with(name, temporary, final)
+            if isinstance(value, QgsProcessingOutputLayerDefinition) and \
+                    value.destinationProject is not None:
+                definition = self.algorithm.parameterDefinition(name)
+                self.context.addLayerToLoadOnCompletion(final, QgsProcessingContext.LayerDetails(
+                    value.destinationName or definition.description(),
+                    value.destinationProject, name))
+        self._staged = []
+        self._direct = []
+
+    def discard(self):
+        for handle, temporary, _, _, _ in self._staged:
+            try:
+                handle.close()
+            except QgsProcessingException:
+                pass
+            remove_dataset(temporary)
+        self._staged = []
+        for handle in self._direct:
+            try:
+                handle.close()
+            except QgsProcessingException:
+                pass
+        self._direct = []
