@@ -120,6 +120,22 @@ def test_tie_distance_metric_and_clamp(rate):
     check(rate([0, 2, 0, -2, 0], DISTANCE), [0, r, 0, -r, 0])
 
 
+def test_tie_distance_exact_not_by_rounding(rate):
+    # z = [3, 2, 0, 0, 2] in feet: spacing 30 m, z factor 0.3048 (s = 30, f = 0.3048).
+    # d = 2|A| s f / sqrt((dx s)^2 + (dz f)^2).
+    # i1: A(0,1,2) = 0.5*((2-3)*2 - (0-3)*1) = 0.5, dz = -3: d = s f / sqrt(4 s^2 + 9 f^2) = 0.1524
+    # i2: A(1,2,3) = -1, dz = -2;  i3: A(2,3,4) = -1, dz = 2: both d = 2 s f / sqrt(4 s^2 + 4 f^2).
+    # elim i1 -> +0.15238.  i2: A(0,2,3) = 0.5*((0-3)*3 - (0-3)*2) = -1.5, dx 3, dz -3:
+    #   d = 3 s f / sqrt(9 s^2 + 9 f^2) = s f / sqrt(s^2 + f^2), and i3 is still
+    #   2 s f / sqrt(4 s^2 + 4 f^2) = s f / sqrt(s^2 + f^2): an exact tie (the float64 values of
+    #   the two expressions differ in the last bit).  Lowest index first: elim i2 -> -s f/sqrt(s^2+f^2).
+    # i3: A(0,3,4) = 0.5*((0-3)*4 - (2-3)*3) = -4.5, dx 4, dz -1: d = 9 s f / sqrt(16 s^2 + f^2).
+    s, f = 30.0, 0.3048
+    expected = [0, s * f / math.sqrt(4 * s * s + 9 * f * f), -s * f / math.sqrt(s * s + f * f),
+                -9 * s * f / math.sqrt(16 * s * s + f * f), 0]
+    check(rate([3, 2, 0, 0, 2], DISTANCE, s, f), expected)
+
+
 def test_tie_douglas_peucker_first_index(rate):
     # z = [0, 5, 5, 0]: section [0,3]: A(0,1,3) = 0.5*(5*3 - 0) = 7.5 = A(0,2,3): tie, split at
     # i1, offset 2*7.5/3 = 5 -> +5.  Section [1,3]: A(1,2,3) = 0.5*(0*2 - (0-5)*1) = 2.5,
