@@ -125,38 +125,68 @@ def _check_spacing(spacing):
 
 
 def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells, kernel):
-    """Rate the rows of each job (z, valid, spacing, out) a chunk of rows at a time."""
+    """Rate the rows of each job (z, valid, spacing, out), a chunk of rows at a time.
+
+    Rows of all jobs (a DEM's rows and its columns) share chunks, padded with invalid cells
+    to the longest, so the lockstep kernel takes max(n) steps instead of n_rows + n_cols.
+    """
     if kernel == "numba":
         from .rating_numba import rate_rows
     if chunk_cells is None:
         chunk_cells = NUMBA_CHUNK_CELLS if kernel == "numba" else DEFAULT_CHUNK_CELLS
-    total = sum(job[0].size for job in jobs) or 1
+    jobs = [job for job in jobs if job[0].size]
+    if not jobs:
+        return
+    width = max(job[0].shape[1] for job in jobs)
+    # (job, first row, last row + 1) pieces, grouped into chunks of at most chunk_cells.
+    per_chunk = max(1, chunk_cells // width)
+    chunks, current, used = [], [], 0
+    for j, job in enumerate(jobs):
+        start, n_rows = 0, job[0].shape[0]
+        while start < n_rows:
+            take = min(n_rows - start, per_chunk - used)
+            current.append((j, start, start + take))
+            used += take
+            start += take
+            if used == per_chunk:
+                chunks.append(current)
+                current, used = [], 0
+    if current:
+        chunks.append(current)
+    total = sum(job[0].size for job in jobs)
     done = 0
-    for z, valid, spacing, out in jobs:
-        n_rows, n = z.shape
-        if n_rows == 0 or n == 0:
-            continue
-        step = max(1, chunk_cells // max(n, 1))
-        for start in range(0, n_rows, step):
-            stop = min(n_rows, start + step)
-            size = (stop - start) * n
+    for pieces in chunks:
+        n_rows = sum(stop - start for _, start, stop in pieces)
+        size = sum((stop - start) * jobs[j][0].shape[1] for j, start, stop in pieces)
 
-            def report(fraction, done=done, size=size):
-                if progress is not None and progress((done + fraction * size) / total) is False:
-                    raise Cancelled()
+        def report(fraction, done=done, size=size):
+            if progress is not None and progress((done + fraction * size) / total) is False:
+                raise Cancelled()
 
-            report(0.0)
-            zc = np.ascontiguousarray(z[start:stop])
-            vc = np.ascontiguousarray(valid[start:stop])
-            if kernel == "numba":
-                out[start:stop] = rate_rows(zc, vc, np.ascontiguousarray(spacing[start:stop]),
-                                            z_factor, metric)
-            elif metric == DOUGLAS_PEUCKER:
-                out[start:stop] = _douglas_peucker(zc, vc, spacing[start:stop], z_factor, report)
-            else:
-                out[start:stop] = _visvalingam(zc, vc, spacing[start:stop], z_factor,
-                                               metric == DISTANCE, report)
-            done += size
+        report(0.0)
+        zc = np.zeros((n_rows, width))
+        vc = np.zeros((n_rows, width), dtype=bool)
+        sc = np.empty(n_rows)
+        row = 0
+        for j, start, stop in pieces:
+            z, valid, spacing, _ = jobs[j]
+            n = z.shape[1]
+            zc[row:row + stop - start, :n] = z[start:stop]
+            vc[row:row + stop - start, :n] = valid[start:stop]
+            sc[row:row + stop - start] = spacing[start:stop]
+            row += stop - start
+        if kernel == "numba":
+            rated = rate_rows(zc, vc, sc, z_factor, metric)
+        elif metric == DOUGLAS_PEUCKER:
+            rated = _douglas_peucker(zc, vc, sc, z_factor, report)
+        else:
+            rated = _visvalingam(zc, vc, sc, z_factor, metric == DISTANCE, report)
+        row = 0
+        for j, start, stop in pieces:
+            out = jobs[j][3]
+            out[start:stop] = rated[row:row + stop - start, :out.shape[1]]
+            row += stop - start
+        done += size
     if progress is not None and progress(1.0) is False:
         raise Cancelled()
 
@@ -170,10 +200,22 @@ def _signed_area(z, a, b, c):
 
 
 def _distance(area, z, a, c, dx, z_factor):
-    """Perpendicular distance in metres of a point with raw area ``area`` from chord a-c."""
-    along = dx * (c - a)
-    rise = z_factor * (z[c] - z[a])
-    return 2.0 * (np.abs(area) * dx * z_factor) / np.sqrt(along * along + rise * rise)
+    """Perpendicular distance in metres of a point with raw area ``area`` from chord a-c.
+
+    Distances that are equal in exact arithmetic must tie (lowest index first), not be
+    ordered by rounding.  They are when the chords point the same way (or are mirrored, as
+    on both flanks of a ridge): dividing the chord by g = gcd(cells, rise) for integer
+    rises, and twice the area by the same g (it divides it exactly), makes the square root
+    the same float for all such chords.
+    """
+    cells = c - a
+    rise = z[c] - z[a]
+    g = np.ones_like(cells)
+    integral = (rise == np.rint(rise)) & (np.abs(rise) < 2.0 ** 52)
+    g[integral] = np.gcd(cells[integral], rise[integral].astype(np.int64))
+    along = dx * (cells / g)
+    up = z_factor * (rise / g)
+    return (np.abs(2.0 * area) / g * dx * z_factor) / np.sqrt(along * along + up * up)
 
 
 def _runs(valid):
@@ -185,11 +227,36 @@ def _runs(valid):
     return (valid & left & right).ravel(), (valid & ~left).ravel(), (valid & ~right).ravel()
 
 
+def _block_size(n):
+    """Cells per block of the two-level minimum: gathering a block row by row costs more per
+    cell than scanning the contiguous block minima, so blocks are smaller than sqrt(n)."""
+    block = 4
+    while block * block * BLOCK_RATIO < n:
+        block *= 2
+    return block
+
+
+BLOCK_RATIO = 8
+
+
 def _visvalingam(z, valid, spacing, z_factor, use_distance, report):
     n_prof, n = z.shape
-    block = 8
-    while block * block < n:
-        block *= 2
+    # Each step eliminates one point of every live profile.  Ordering the profiles by their
+    # number of candidates (interior points of non-zero area) makes the live ones a prefix,
+    # so per-step work on them is slicing rather than gathering.
+    zero_free = np.zeros((n_prof, n), dtype=bool)
+    if n >= 3:
+        inner = valid[:, 1:-1] & valid[:, :-2] & valid[:, 2:]
+        zc = np.where(valid, z, 0.0)
+        zero_free[:, 1:-1] = inner & (0.5 * ((zc[:, 1:-1] - zc[:, :-2]) * 2
+                                             - (zc[:, 2:] - zc[:, :-2])) != 0)
+    remaining = zero_free.sum(axis=1)
+    order = np.argsort(-remaining, kind="stable")
+    remaining = remaining[order]
+    row_spacing = spacing
+    z, valid, spacing = z[order], valid[order], spacing[order]
+
+    block = _block_size(n)
     n_blocks = -(-n // block)
     width = n_blocks * block
     # Pad each row to whole blocks with invalid cells: they are never candidates.
@@ -229,49 +296,63 @@ def _visvalingam(z, valid, spacing, z_factor, use_distance, report):
     is_cand[cand] = True
     keys3 = key.reshape(n_prof, n_blocks, block)
     block_min = keys3.min(axis=2)
+    flat_block_min = block_min.ravel()
+    flat_keys = key.reshape(-1, block)
     running = np.zeros(int(run_of[-1]) + 1 if size else 0)
 
-    # Each step eliminates one point of every live profile; sorting the profiles by their
-    # number of candidates makes the live ones a prefix of the order.
-    remaining = np.bincount(cand // width, minlength=n_prof)
-    order = np.argsort(-remaining, kind="stable")
-    neg_sorted = -remaining[order]
-    steps = int(remaining.max()) if n_prof else 0
+    neg_remaining = -remaining
+    steps = int(remaining[0]) if n_prof else 0
+    all_rows = np.arange(n_prof)
     for step in range(steps):
         if step % 64 == 0:
             report(step / max(steps, 1))
-        rows = order[:np.searchsorted(neg_sorted, -step, side="left")]
-        blk = block_min[rows].argmin(axis=1)
-        off = keys3[rows, blk].argmin(axis=1)
-        b = rows * width + blk * block + off
+        live = int(np.searchsorted(neg_remaining, -step, side="left"))
+        rows = all_rows[:live]
+        blk = block_min[:live].argmin(axis=1)
+        row_block = rows * n_blocks + blk
+        # One index into a (blocks, block) view takes NumPy's fast row-gather path.
+        off = flat_keys.take(row_block, axis=0).argmin(axis=1)
+        b = row_block * block + off
         # Monotone rule, per run of valid cells.
         run = run_of[b]
         rated = sign[b] * np.maximum(key[b], running[run])
         running[run] = np.abs(rated)
         out[b] = rated
         key[b] = np.inf
+        is_cand[b] = False
         a, c = prev[b], nxt[b]
         nxt[a] = c
         prev[c] = a
         # Recompute the two neighbours (ends are no candidates and stay at infinity).
-        nb = np.concatenate((a, c))
-        nb = nb[is_cand[nb]]
-        nb_prev, nb_next = prev[nb], nxt[nb]
-        new_area = _signed_area(zf, nb_prev, nb, nb_next)
-        sign[nb] = np.sign(new_area)
-        if use_distance:
-            key[nb] = _distance(new_area, zf, nb_prev, nb_next, dx_cell[nb], z_factor)
-        else:
-            key[nb] = np.abs(new_area)
-        is_cand[b] = False
-        # Refresh the block minima of the three touched blocks.
-        touched = np.stack(((a % width) // block, blk, (c % width) // block), axis=1)
-        touched_rows = rows[:, None]
-        block_min[touched_rows, touched] = keys3[touched_rows, touched].min(axis=2)
+        for nb in (a, c):
+            neighbour = is_cand[nb]
+            nb = nb[neighbour]
+            nb_prev, nb_next = prev[nb], nxt[nb]
+            new_area = _signed_area(zf, nb_prev, nb, nb_next)
+            sign[nb] = np.sign(new_area)
+            if use_distance:
+                new_key = _distance(new_area, zf, nb_prev, nb_next, dx_cell[nb], z_factor)
+            else:
+                new_key = np.abs(new_area)
+            old_key = key[nb]
+            key[nb] = new_key
+            # Blocks other than b's (refreshed below): lower the minimum, or recompute it
+            # when the old key was the minimum and has risen.
+            nb_block = nb // block
+            other = nb_block != row_block[neighbour]
+            nb_block, new_key, old_key = nb_block[other], new_key[other], old_key[other]
+            current = flat_block_min[nb_block]
+            flat_block_min[nb_block] = np.minimum(current, new_key)
+            stale = (old_key == current) & (new_key > old_key)
+            if stale.any():
+                redo = nb_block[stale]
+                flat_block_min[redo] = flat_keys.take(redo, axis=0).min(axis=1)
+        flat_block_min[row_block] = flat_keys.take(row_block, axis=0).min(axis=1)
 
-    ratings = out.reshape(n_prof, width)[:, :n]
+    ratings = np.empty((n_prof, n))
+    ratings[order] = out.reshape(n_prof, width)[:, :n]
     if not use_distance:
-        ratings = ratings * (spacing[:, None] * z_factor)
+        ratings *= row_spacing[:, None] * z_factor
     return ratings
 
 

@@ -15,11 +15,26 @@ def _area(z, a, b, c):
     return 0.5 * ((z[b] - za) * (c - a) - (z[c] - za) * (b - a))
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
+def _gcd(a, b):
+    a = abs(a)
+    b = abs(b)
+    while b:
+        a, b = b, a % b
+    return a
+
+
+@numba.njit(cache=True)
 def _dist(area, z, a, c, dx, zf):
-    along = dx * (c - a)
-    rise = zf * (z[c] - z[a])
-    return 2.0 * (np.abs(area) * dx * zf) / np.sqrt(along * along + rise * rise)
+    """As rating._distance: chords reduced by gcd(cells, rise) so exact ties stay ties."""
+    cells = c - a
+    rise = z[c] - z[a]
+    g = 1
+    if rise == np.rint(rise) and abs(rise) < 2.0 ** 52:
+        g = _gcd(cells, np.int64(rise))
+    along = dx * (cells / g)
+    up = zf * (rise / g)
+    return (np.abs(2.0 * area) / g * dx * zf) / np.sqrt(along * along + up * up)
 
 
 @numba.njit(cache=True, inline="always")
