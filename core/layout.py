@@ -187,6 +187,62 @@ def visible_pieces(Y, t0, t1, d, u_start, u_end):
     return [p for p in pieces if p.shape[0] >= 2]
 
 
+def visible_pieces_many(Y, t0, t1, d, u_start, u_end):
+    """``visible_pieces`` for many strokes at once, as flat arrays.
+
+    d, u_start, u_end: equal-length arrays, one entry per stroke.  Returns (points, offsets,
+    stroke): points (N, 2) of (u, Y); piece i is points[offsets[i]:offsets[i + 1]] and belongs
+    to stroke[i].  Pieces come in stroke order, left to right, exactly as ``visible_pieces``
+    gives them stroke by stroke.
+    """
+    K = Y.shape[1]
+    M = K - 1
+    d = np.asarray(d, dtype=np.int64)
+    lo = np.maximum(np.asarray(u_start, dtype=np.float64), 0.5)
+    hi = np.minimum(np.asarray(u_end, dtype=np.float64), K - 0.5)
+    empty = (np.zeros((0, 2)), np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    if M < 1 or d.size == 0:
+        return empty
+    k0 = np.clip(np.floor(lo - 0.5).astype(np.int64), 0, M - 1)
+    k1 = np.clip(np.ceil(hi - 0.5).astype(np.int64) - 1, 0, M - 1)
+    count = np.where(hi > lo, k1 - k0 + 1, 0)
+    # One row per (stroke, interval) pair, in stroke order.
+    stroke = np.repeat(np.arange(d.size), count)
+    starts_of = np.cumsum(count) - count
+    ks = k0[stroke] + (np.arange(stroke.size) - starts_of[stroke])
+    base = ks + 0.5
+    a = np.maximum(t0[d[stroke], ks], lo[stroke] - base)
+    b = np.minimum(t1[d[stroke], ks], hi[stroke] - base)
+    keep = a < b            # drops NaN (absent or hidden) and single points
+    stroke, ks, a, b = stroke[keep], ks[keep], a[keep], b[keep]
+    if ks.size == 0:
+        return empty
+    joins = ((stroke[1:] == stroke[:-1]) & (ks[1:] == ks[:-1] + 1)
+             & (b[:-1] == 1.0) & (a[1:] == 0.0))
+    starts = np.concatenate(([True], ~joins))
+    t = np.column_stack((a, b)).ravel()
+    kk = np.repeat(ks, 2)
+    owner = np.repeat(stroke, 2)
+    first = np.column_stack((starts, np.zeros_like(starts))).ravel()
+    use = np.column_stack((starts, np.ones_like(starts))).ravel()
+    t, kk, first, owner = t[use], kk[use], first[use], owner[use]
+    rows = d[owner]
+    u = kk + 0.5 + t
+    y = (1.0 - t) * Y[rows, kk] + t * Y[rows, kk + 1]
+    dup = np.zeros(u.size, dtype=bool)
+    dup[1:] = (u[1:] == u[:-1]) & ~first[1:]
+    u, y, first, owner = u[~dup], y[~dup], first[~dup], owner[~dup]
+    offsets = np.append(np.flatnonzero(first), u.size)
+    long_enough = np.diff(offsets) >= 2
+    # Drop single-point pieces by keeping only the points of the longer ones.
+    piece_of_point = np.cumsum(first) - 1
+    kept_points = long_enough[piece_of_point]
+    lengths = np.diff(offsets)[long_enough]
+    points = np.column_stack((u[kept_points], y[kept_points]))
+    new_offsets = np.concatenate(([0], np.cumsum(lengths)))
+    return points, new_offsets, owner[offsets[:-1][long_enough]]
+
+
 def horizon_pieces(Y, t0, t1):
     """Visible parts of the most distant profile (d = D-1) over its whole length."""
     D, K = Y.shape

@@ -138,40 +138,57 @@ def sketch(grid, row_rating, col_rating, params, progress=None):
                                      params.extend_right[i])
         stats.n_strokes = int(found["profile"].size)
         stats.n_stroke_cells = int(found["n_cells"].sum())
-        for j in range(stats.n_strokes):
-            d, first, last = (int(found[key][j]) for key in ("profile", "first_cell", "last_cell"))
-            u, z = strokes.stroke_vertices(z_view, d, first, last)
-            parts = layout.visible_pieces(drawn_y, t0, t1, d, float(u[0]), float(u[-1]))
-            parts = _simplified(parts, params, along, x0)
-            result.strokes.append(Stroke(
-                name, d, first, last, int(found["n_cells"][j]), int(found["n_core"][j]),
-                float(found["max_rating"][j]), _map_xyz(grid, view, d, u, z), parts))
+        result.strokes.extend(_strokes_of_type(
+            name, found, grid, view, z_view, drawn_y, t0, t1, params, along, x0))
         report(0.3 + 0.15 * (i + 1))
     if params.horizon and n_prof:
         # The most distant profile, one feature per run of valid cells, subject to hiding.
-        d = n_prof - 1
-        line = valid_view[d]
+        line = valid_view[n_prof - 1]
         run_first = np.flatnonzero(line & ~np.concatenate(([False], line[:-1])))
         run_last = np.flatnonzero(line & ~np.concatenate((line[1:], [False])))
-        for first, last in zip(run_first.tolist(), run_last.tolist()):
-            u = np.arange(first, last + 1) + 0.5
-            parts = layout.visible_pieces(drawn_y, t0, t1, d, float(u[0]), float(u[-1]))
-            result.strokes.append(Stroke(
-                HORIZON, d, first, last, last - first + 1, 0, 0.0,
-                _map_xyz(grid, view, d, u, z_view[d, first:last + 1]),
-                _simplified(parts, params, along, x0)))
+        n_runs = run_first.size
+        horizon = {"profile": np.full(n_runs, n_prof - 1), "first_cell": run_first,
+                   "last_cell": run_last, "n_cells": run_last - run_first + 1,
+                   "n_core": np.zeros(n_runs, dtype=np.int64), "max_rating": np.zeros(n_runs)}
+        result.strokes.extend(_strokes_of_type(
+            HORIZON, horizon, grid, view, z_view, drawn_y, t0, t1, params, along, x0,
+            midpoints=False))
     report(1.0)
     return result
 
 
-def _simplified(parts, params, along, x0):
-    """Visible parts in layout coordinates (u in cells -> X), simplified when asked."""
+def _strokes_of_type(name, found, grid, view, z_view, drawn_y, t0, t1, params, along, x0,
+                     midpoints=True):
+    """Stroke objects for the p-strokes ``found`` of one type, geometry built for all at once.
+
+    midpoints=False draws from the first to the last cell centre (the horizon)."""
+    profile, first, last = found["profile"], found["first_cell"], found["last_cell"]
+    if midpoints:
+        u, z, offsets = strokes.stroke_vertices_many(z_view, profile, first, last)
+    else:
+        counts = last - first + 1
+        offsets = np.concatenate(([0], np.cumsum(counts)))
+        owner = np.repeat(np.arange(first.size), counts)
+        cell = first[owner] + np.arange(owner.size) - offsets[owner]
+        u, z = cell + 0.5, z_view[profile[owner], cell]
+    owner = np.repeat(np.arange(first.size), np.diff(offsets))
+    xyz = _map_xyz(grid, view, profile[owner], u, z)
+    points, piece_offsets, piece_stroke = layout.visible_pieces_many(
+        drawn_y, t0, t1, profile, u[offsets[:-1]], u[offsets[1:] - 1])
+    points = np.column_stack((x0 + points[:, 0] * along, points[:, 1]))
+    # Pieces come in stroke order: stroke j owns pieces piece_first[j]:piece_first[j + 1].
+    piece_first = np.searchsorted(piece_stroke, np.arange(first.size + 1))
+    simplify = params.simplify_tolerance > 0
     out = []
-    for part in parts:
-        xy = np.column_stack((x0 + part[:, 0] * along, part[:, 1]))
-        if params.simplify_tolerance > 0:
-            xy = layout.simplify_polyline(xy, params.simplify_tolerance, params.simplify_method)
-        out.append(xy)
+    for j in range(first.size):
+        parts = [points[piece_offsets[p]:piece_offsets[p + 1]]
+                 for p in range(piece_first[j], piece_first[j + 1])]
+        if simplify:
+            parts = [layout.simplify_polyline(part, params.simplify_tolerance,
+                                              params.simplify_method) for part in parts]
+        out.append(Stroke(name, int(profile[j]), int(first[j]), int(last[j]),
+                          int(found["n_cells"][j]), int(found["n_core"][j]),
+                          float(found["max_rating"][j]), xyz[offsets[j]:offsets[j + 1]], parts))
     return out
 
 

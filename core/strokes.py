@@ -126,3 +126,35 @@ def stroke_vertices(z_view, profile, first, last):
         u = np.concatenate((u, [last + 1.0]))
         z = np.concatenate((z, [0.5 * (line[last] + line[last + 1])]))
     return u, z
+
+
+def stroke_vertices_many(z_view, profile, first, last):
+    """``stroke_vertices`` for many strokes at once: (u, z, offsets), stroke i's vertices
+    being u[offsets[i]:offsets[i + 1]] (and z likewise)."""
+    profile = np.asarray(profile, dtype=np.int64)
+    first = np.asarray(first, dtype=np.int64)
+    last = np.asarray(last, dtype=np.int64)
+    n = z_view.shape[1]
+    inside_left = first > 0
+    inside_right = last < n - 1
+    has_left = inside_left.copy()
+    has_left[inside_left] = np.isfinite(z_view[profile[inside_left], first[inside_left] - 1])
+    has_right = inside_right.copy()
+    has_right[inside_right] = np.isfinite(z_view[profile[inside_right], last[inside_right] + 1])
+    counts = (last - first + 1) + has_left + has_right
+    offsets = np.concatenate(([0], np.cumsum(counts)))
+    owner = np.repeat(np.arange(first.size), counts)
+    j = np.arange(owner.size) - offsets[owner]
+    cell = first[owner] + j - has_left[owner]
+    u = cell + 0.5
+    rows = profile[owner]
+    z = z_view[rows, np.clip(cell, 0, n - 1)]
+    left_mid = offsets[:-1][has_left]
+    u[left_mid] = first[has_left]
+    z[left_mid] = 0.5 * (z_view[profile[has_left], first[has_left] - 1]
+                         + z_view[profile[has_left], first[has_left]])
+    right_mid = offsets[1:][has_right] - 1
+    u[right_mid] = last[has_right] + 1.0
+    z[right_mid] = 0.5 * (z_view[profile[has_right], last[has_right]]
+                          + z_view[profile[has_right], last[has_right] + 1])
+    return u, z, offsets

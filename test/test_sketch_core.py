@@ -241,3 +241,34 @@ def test_nodata_never_in_strokes():
         for s in result.strokes:
             assert np.isfinite(zv[s.profile, s.first_cell:s.last_cell + 1]).all()
             assert np.isfinite(s.map_xyz).all()
+
+
+def test_batched_geometry_equals_stroke_by_stroke():
+    """The sketch builds all strokes of a type at once; that must give exactly what the
+    one-stroke functions give (which the layout and stroke tests check by hand)."""
+    from terrain_sketch.core import layout
+    rng = np.random.default_rng(11)
+    for trial in range(60):
+        n_prof, n = rng.integers(1, 10), rng.integers(2, 14)
+        z = rng.random((n_prof, n)) * 3 + np.arange(n_prof)[:, None] * 0.3
+        z[rng.random(z.shape) < 0.15] = np.nan
+        if trial % 3 == 0:
+            z = np.round(z * 2) / 2
+        found = strokes.find_strokes(z - 1.5, 1, z - 1.5 > 0.5, rng.integers(0, 3),
+                                     rng.integers(0, 3))
+        d, first, last = found["profile"], found["first_cell"], found["last_cell"]
+        u, h, offsets = strokes.stroke_vertices_many(z, d, first, last)
+        t0, t1 = layout.visible_intervals(z)
+        points, piece_offsets, owner = layout.visible_pieces_many(
+            z, t0, t1, d, u[offsets[:-1]], u[offsets[1:] - 1])
+        pieces = [(owner[p], points[piece_offsets[p]:piece_offsets[p + 1]])
+                  for p in range(owner.size)]
+        expected = []
+        for i in range(d.size):
+            eu, eh = strokes.stroke_vertices(z, d[i], first[i], last[i])
+            assert np.array_equal(eu, u[offsets[i]:offsets[i + 1]])
+            assert np.array_equal(eh, h[offsets[i]:offsets[i + 1]])
+            expected += [(i, p) for p in layout.visible_pieces(z, t0, t1, d[i], eu[0], eu[-1])]
+        assert len(pieces) == len(expected)
+        for (i, p), (j, q) in zip(pieces, expected):
+            assert i == j and np.array_equal(p, q)
