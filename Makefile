@@ -56,8 +56,15 @@ test: venv
 demo: deps
 	bash scripts/demo.sh
 
-bench: venv
-	$(VENV_PYTHON) bench/bench_rating.py
+BENCH_STAMP := $(VENV)/.bench-installed
+
+$(BENCH_STAMP): requirements-bench.txt $(VENV_STAMP)
+	$(VENV_PYTHON) -m pip install --disable-pip-version-check -q -r requirements-bench.txt
+	@$(VENV_PYTHON) -c "import numpy, sys; v = numpy.__version__; sys.exit(0 if v.startswith('1.24.') else 'numpy must be 1.24.x (Debian 12), not ' + v)"
+	touch $@
+
+bench: $(BENCH_STAMP)
+	$(VENV_PYTHON) bench/bench_rating.py $(BENCH_ARGS)
 
 clean:
 	rm -rf build $(VENV) .pytest_cache .hypothesis

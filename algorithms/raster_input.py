@@ -4,6 +4,7 @@ Shared by every algorithm that takes a DEM: the band as float64 with its valid m
 grid lies, and the horizontal spacing in metres (SPEC section 1).
 """
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -213,3 +214,16 @@ def read_rating(rating_layer, dem_layer, valid, metric, feedback):
             "as they are (tolerances are in their units).").format(made_with, METRIC_KEYS[metric]))
     feedback.pushInfo(tr("Using the ratings of {0}.").format(rating_layer.source()))
     return row, col
+
+
+def rating_kernel(feedback):
+    """The rating kernel to run ($TERRAIN_SKETCH_KERNEL: numpy, numba or auto), logged."""
+    from ..core import rating
+    try:
+        kernel = rating.choose_kernel()
+    except ValueError as error:
+        raise QgsProcessingException(tr("Cannot choose the rating kernel: {0}.").format(error))
+    asked = os.environ.get(rating.KERNEL_VARIABLE) or "auto"
+    feedback.pushInfo(tr("Rating kernel: {0} ({1}={2}).").format(
+        kernel, rating.KERNEL_VARIABLE, asked))
+    return kernel

@@ -27,7 +27,7 @@ from qgis.PyQt.QtGui import QIcon
 
 from ..core import rating
 from ..core.errors import Cancelled
-from .raster_input import METRIC_KEYS, read_dem, spacing_in_metres
+from .raster_input import METRIC_KEYS, rating_kernel, read_dem, spacing_in_metres
 
 ICON_PATH = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons", "terrain_sketch.svg")
 
@@ -154,9 +154,10 @@ class RateCells(QgsProcessingAlgorithm):
             feedback.setProgress(5.0 + 90.0 * fraction)
             return not feedback.isCanceled()
 
+        kernel = rating_kernel(feedback)
         try:
             row_rating, col_rating = rating.rate_dem(
-                dem, valid, metric, row_spacing, col_spacing, z_factor, progress)
+                dem, valid, metric, row_spacing, col_spacing, z_factor, progress, kernel=kernel)
         except Cancelled:
             raise QgsProcessingException(self.tr("Cancelled")) from None
         if feedback.isCanceled():

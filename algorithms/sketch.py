@@ -231,8 +231,7 @@ class Sketch(QgsProcessingAlgorithm):
             row_rating, col_rating = raster_input.read_rating(rating_layer, dem_layer, valid,
                                                               metric, feedback)
         else:
-            steps.pushInfo(self.tr("Rating the DEM ({0} kernel)...").format(
-                rating.choose_kernel()))
+            kernel = raster_input.rating_kernel(steps)
 
             def rating_progress(fraction):
                 steps.setProgress(100.0 * fraction)
@@ -240,7 +239,8 @@ class Sketch(QgsProcessingAlgorithm):
 
             try:
                 row_rating, col_rating = rating.rate_dem(
-                    dem, valid, metric, row_spacing, col_spacing, z_factor, rating_progress)
+                    dem, valid, metric, row_spacing, col_spacing, z_factor, rating_progress,
+                    kernel=kernel)
             except Cancelled:
                 raise QgsProcessingException(self.tr("Cancelled: nothing was written.")) from None
         steps.setCurrentStep(1)

@@ -1,12 +1,25 @@
-"""Rating speed against PyPI ``simplification`` (Rust), measured side by side in one run.
+"""Speed and memory of rating and sketching, measured side by side in one run.
 
-Rates a 1000 x 1000 DEM along rows and columns (2000 profiles) and has simplification's
-Visvalingam simplify the same 2000 profiles at one tolerance.  Prints both times and the ratio;
-absolute times depend on the machine, the ratio much less.
+Prints a table:
+  1. rating a 1000 x 1000 DEM along rows and columns (2000 profiles, area metric) with each
+     kernel, against PyPI ``simplification`` (Rust) simplifying the same 2000 profiles at one
+     tolerance (ours computes every tolerance at once);
+  2. rating a 4000 x 4000 DEM with each kernel, each in a fresh process, with its peak RSS
+     against the DEM's size as float64;
+  3. a sketch from a cached rating of the 1000 x 1000 DEM (strokes, layout, hidden lines)
+     against PyPI ``ridge_map`` drawing the same DEM's 1000 profiles to an SVG;
+  4. how rating time grows with size (250 ... 4000 cells a side), with the fitted exponent.
+Absolute times depend on the machine and its load; the ratios much less.
 
-The DEM: a 1000 x 1000 crop of the SRTM tile ../shared/data/real/N44W072.hgt when it exists,
-otherwise a seeded synthetic fractal surface (said in the output).
+DEMs: a crop of the SRTM tile ../shared/data/real/N44W072.hgt (1000 x 1000) and the Alps
+mosaic N43E006_N43E007_mosaic.tif mirrored into 4000 x 4000 when ../shared/data exists;
+otherwise seeded synthetic fractal surfaces (said in the output).
+
+Usage: bench_rating.py [--quick]   (--quick: sizes up to 2000, no 4000 x 4000 runs)
 """
+import json
+import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -15,10 +28,10 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "build" / "pkg"))
+SHARED = REPO.parent / "shared" / "data" / "real"
 
-from terrain_sketch.core import rating  # noqa: E402
+from terrain_sketch.core import rating, sketch  # noqa: E402
 
-SIZE = 1000
 SPACING = 90.0
 
 
@@ -34,14 +47,26 @@ def synthetic_dem(size, seed=0):
     return np.round(z)
 
 
-def load_dem():
-    path = REPO.parent / "shared" / "data" / "real" / "N44W072.hgt"
-    if path.exists():
-        from osgeo import gdal
-        ds = gdal.Open(str(path))
-        z = ds.GetRasterBand(1).ReadAsArray(0, 0, SIZE, SIZE).astype(np.float64)
-        return z, f"SRTM3 {path.name}, {SIZE} x {SIZE} crop"
-    return synthetic_dem(SIZE), f"synthetic fractal {SIZE} x {SIZE} (no ../shared/data)"
+def mirrored(z, size):
+    """z repeated with mirror images to size x size: no seams, real relief everywhere."""
+    tile = np.block([[z, z[:, ::-1]], [z[::-1, :], z[::-1, ::-1]]])
+    reps = (-(-size // tile.shape[0]), -(-size // tile.shape[1]))
+    return np.tile(tile, reps)[:size, :size]
+
+
+def load_dem(size):
+    """(elevations, description) of a size x size DEM."""
+    from osgeo import gdal
+    small = SHARED / "N44W072.hgt"
+    big = SHARED / "N43E006_N43E007_mosaic.tif"
+    if size <= 1200 and small.exists():
+        z = gdal.Open(str(small)).GetRasterBand(1).ReadAsArray(0, 0, size, size)
+        return z.astype(np.float64), f"SRTM3 {small.name}, {size} x {size} crop"
+    if big.exists():
+        z = gdal.Open(str(big)).GetRasterBand(1).ReadAsArray().astype(np.float64)
+        z[z < -1000] = 0.0  # the mosaic's few voids: sea level, so every cell is rated
+        return mirrored(z, size), f"SRTM3 {big.name} mirrored to {size} x {size}"
+    return synthetic_dem(size), f"synthetic fractal {size} x {size} (no ../shared/data)"
 
 
 def best_of(fn, repeat):
@@ -53,33 +78,136 @@ def best_of(fn, repeat):
     return min(times)
 
 
+def rate(dem, kernel):
+    rating.rate_dem(dem, metric=rating.AREA, row_spacing=SPACING, col_spacing=SPACING,
+                    kernel=kernel)
+
+
+def kernels():
+    return ["numpy"] + (["numba"] if rating.numba_available() else [])
+
+
+def isolated_run(size, kernel):
+    """Rate a size x size DEM in a fresh process: seconds, peak RSS and the RSS before."""
+    code = f"""
+import json, resource, sys, time
+sys.path.insert(0, {str(REPO / 'bench')!r})
+import bench_rating as b
+dem, _ = b.load_dem({size})
+if {kernel!r} == "numba":
+    b.rate(dem[:50, :50], "numba")  # compile outside the timing
+with open("/proc/self/status") as f:
+    before = [int(l.split()[1]) for l in f if l.startswith("VmRSS")][0]
+t = time.perf_counter()
+b.rate(dem, {kernel!r})
+seconds = time.perf_counter() - t
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(json.dumps({{"seconds": seconds, "peak_kb": peak, "before_kb": before}}))
+"""
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                         text=True, env=dict(os.environ, PYTHONWARNINGS="ignore"))
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def ridge_map_svg(dem, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    from matplotlib.font_manager import FontProperties
+    from ridge_map import RidgeMap
+    ridges = RidgeMap(bbox=(-72.0, 44.0, -71.17, 44.83), font=FontProperties())
+    values = ridges.preprocess(values=dem.copy(), water_ntile=0, lake_flatness=0)
+    ax = ridges.plot_map(values=values, label="", kind="gradient", line_color="black",
+                         linewidth=0.5)
+    ax.figure.savefig(path)
+    matplotlib.pyplot.close(ax.figure)
+
+
+def row(name, seconds, reference, note=""):
+    print(f"  {name:<44} {seconds:9.3f} {seconds / reference:8.2f}  {note}")
+
+
 def main():
-    repeat = int(sys.argv[1]) if len(sys.argv) > 1 else 3
-    dem, what = load_dem()
-    print(f"DEM: {what}; best of {repeat} runs each")
+    quick = "--quick" in sys.argv
+    dem, what = load_dem(1000)
+    print(f"Terrain Sketch benchmark ({'quick' if quick else 'full'}); "
+          f"kernels: {', '.join(kernels())}")
+    print(f"\n1. Rating 1000 x 1000 both ways (2000 profiles), best of 3. DEM: {what}")
     try:
         from simplification.cutil import simplify_coords_vw_idx
     except ImportError:
         sys.exit("PyPI simplification is not installed: run `make bench` (it sets up the venv)")
-
-    x = np.arange(SIZE) * SPACING
+    x = np.arange(dem.shape[1]) * SPACING
     profiles = [np.ascontiguousarray(np.column_stack((x, p))) for p in dem] + \
                [np.ascontiguousarray(np.column_stack((x, p))) for p in dem.T]
-    tolerance = 1000.0 * SPACING  # a mid-range area: about a third of the points survive
+    tolerance = 1000.0 * SPACING
 
     def peer():
         for coords in profiles:
             simplify_coords_vw_idx(coords, tolerance)
 
-    def ours():
-        rating.rate_dem(dem, metric=rating.AREA, row_spacing=SPACING, col_spacing=SPACING)
+    if "numba" in kernels():
+        rate(dem[:50, :50], "numba")  # compile outside the timing
+    t_peer = best_of(peer, 3)
+    print(f"  {'what':<44} {'seconds':>9} {'x peer':>8}")
+    row("simplification (Rust), one tolerance", t_peer, t_peer)
+    for kernel in kernels():
+        row(f"terrain_sketch {kernel}, all tolerances", best_of(lambda: rate(dem, kernel), 3),
+            t_peer, "target <= 3x" if kernel == "numpy" else "target <= 1x")
 
-    t_peer = best_of(peer, repeat)
-    rows = [("simplification (Rust), 1 tolerance", t_peer)]
-    rows.append(("terrain_sketch numpy, all tolerances", best_of(ours, repeat)))
-    print(f"{'what':<40} {'seconds':>8} {'x peer':>7}")
-    for name, t in rows:
-        print(f"{name:<40} {t:8.3f} {t / t_peer:7.2f}")
+    print("\n2. Sketch from a cached rating, 1000 x 1000, best of 3")
+    row_rating, col_rating = rating.rate_dem(dem, row_spacing=SPACING, col_spacing=SPACING)
+    grid = sketch.Grid(z=dem, geotransform=(0.0, SPACING, 0.0, 1000 * SPACING, 0.0, -SPACING),
+                       cell_width=SPACING, cell_height=SPACING)
+    try:
+        import ridge_map  # noqa: F401
+        svg = REPO / "build" / "bench_ridge_map.svg"
+        svg.parent.mkdir(parents=True, exist_ok=True)
+        t_ridge = best_of(lambda: ridge_map_svg(dem, svg), 3)
+    except ImportError:
+        t_ridge = None
+    t_sketch = best_of(lambda: sketch.sketch(grid, row_rating, col_rating,
+                                             sketch.SketchParams()), 3)
+    print(f"  {'what':<44} {'seconds':>9} {'x peer':>8}")
+    if t_ridge:
+        row("ridge_map, 1000 profiles to SVG", t_ridge, t_ridge)
+        row("terrain_sketch sketch (strokes, layout, hiding)", t_sketch, t_ridge,
+            "target < 1x")
+    else:
+        print(f"  terrain_sketch sketch: {t_sketch:.3f} s (ridge_map not installed)")
+
+    sizes = [250, 500, 1000, 2000] + ([] if quick else [4000])
+    print("\n3. Rating time against size (one run each; 4000 in a fresh process)")
+    print(f"  {'size':>6} " + " ".join(f"{k + ' s':>10}" for k in kernels()))
+    timings = {k: [] for k in kernels()}
+    isolated = {}
+    for size in sizes:
+        z, _ = load_dem(size)
+        cells = []
+        for kernel in kernels():
+            if size >= 4000:
+                isolated[kernel] = isolated_run(size, kernel)
+                seconds = isolated[kernel]["seconds"]
+            else:
+                seconds = best_of(lambda: rate(z, kernel), 1)
+            timings[kernel].append(seconds)
+            cells.append(f"{seconds:10.3f}")
+        print(f"  {size:>6} " + " ".join(cells))
+    for kernel in kernels():
+        exponent = np.polyfit(np.log(sizes[2:]), np.log(timings[kernel][2:]), 1)[0]
+        print(f"  {kernel}: time grows as size^{exponent:.2f} (fit over sizes "
+              f"{sizes[2]}..{sizes[-1]}; cells grow as size^2)")
+
+    if isolated:
+        _, what4 = load_dem(4000)
+        dem_mb = 4000 * 4000 * 8 / 2 ** 20
+        print(f"\n4. Rating 4000 x 4000 ({what4}); DEM as float64: {dem_mb:.0f} MiB")
+        for kernel, r in isolated.items():
+            peak = r["peak_kb"] / 1024
+            before = r["before_kb"] / 1024
+            target = "60" if kernel == "numpy" else "10"
+            print(f"  {kernel:<6} {r['seconds']:7.1f} s (target <= {target} s)   peak RSS "
+                  f"{peak:6.0f} MiB = {peak / dem_mb:4.1f}x the DEM (target <= 8x); "
+                  f"{(peak - before) / dem_mb:4.1f}x above the process with the DEM loaded")
 
 
 if __name__ == "__main__":

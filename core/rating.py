@@ -38,7 +38,7 @@ METRICS = (AREA, DISTANCE, DOUGLAS_PEUCKER)
 
 # Cells handled in one chunk of profiles: bounds the working memory (about 60 bytes a cell)
 # and, for the compiled kernel, the time between two progress reports.
-DEFAULT_CHUNK_CELLS = 4_000_000
+DEFAULT_CHUNK_CELLS = 2_000_000
 NUMBA_CHUNK_CELLS = 1_000_000
 KERNELS = ("numpy", "numba")
 KERNEL_VARIABLE = "TERRAIN_SKETCH_KERNEL"

@@ -1,0 +1,82 @@
+"""The compiled (numba) and the NumPy rating kernels give bit-identical ratings."""
+import numpy as np
+import pytest
+
+from terrain_sketch.core import rating
+
+numba = pytest.importorskip("numba", reason="the numba kernel needs numba (python3-numba)")
+
+
+def both(z, **kw):
+    return (rating.rate_profiles(z, kernel="numpy", **kw),
+            rating.rate_profiles(z, kernel="numba", **kw))
+
+
+@pytest.mark.parametrize("metric", rating.METRICS)
+@pytest.mark.parametrize("kind", ["integers", "floats", "holes"])
+def test_random_profiles_identical(metric, kind):
+    rng = np.random.default_rng(hash((metric, kind)) % 2 ** 32)
+    for _ in range(40):
+        z = rng.integers(0, 8, (rng.integers(1, 6), rng.integers(1, 60))).astype(float)
+        if kind != "integers":
+            z = z + rng.random(z.shape)
+        if kind == "holes":
+            z[rng.random(z.shape) < 0.2] = np.nan
+        spacing = rng.uniform(0.5, 40.0, z.shape[0])
+        a, b = both(z, metric=metric, spacing=spacing, z_factor=float(rng.uniform(0.2, 3)))
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("metric", rating.METRICS)
+def test_real_dems_identical(shared_data, metric):
+    gdal = pytest.importorskip("osgeo.gdal")
+    for name, z_factor in (("bigtujunga_crop600.tif", 1.0), ("sanfranciscos.dem", 0.3048)):
+        ds = gdal.Open(str(shared_data / "real" / name))
+        band = ds.GetRasterBand(1)
+        z = band.ReadAsArray(0, 0, 300, 300).astype(float)
+        if band.GetNoDataValue() is not None:
+            z[z == band.GetNoDataValue()] = np.nan
+        spacing = np.linspace(29.0, 31.0, z.shape[0])  # per-row spacing, as geographic DEMs
+        a = rating.rate_dem(z, metric=metric, row_spacing=spacing, col_spacing=30.0,
+                            z_factor=z_factor, kernel="numpy")
+        b = rating.rate_dem(z, metric=metric, row_spacing=spacing, col_spacing=30.0,
+                            z_factor=z_factor, kernel="numba")
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(x, y)
+
+
+def test_kernel_chosen_by_environment(monkeypatch):
+    monkeypatch.setenv(rating.KERNEL_VARIABLE, "numpy")
+    assert rating.choose_kernel() == "numpy"
+    monkeypatch.setenv(rating.KERNEL_VARIABLE, "numba")
+    assert rating.choose_kernel() == "numba"
+    monkeypatch.setenv(rating.KERNEL_VARIABLE, "auto")
+    assert rating.choose_kernel() == "numba"
+    monkeypatch.delenv(rating.KERNEL_VARIABLE)
+    assert rating.choose_kernel() == "numba"
+    assert rating.choose_kernel("numpy") == "numpy"  # an explicit choice wins
+    monkeypatch.setenv(rating.KERNEL_VARIABLE, "cuda")
+    with pytest.raises(ValueError, match="numpy, numba or auto"):
+        rating.choose_kernel()
+
+
+def test_numba_missing_falls_back_to_numpy(monkeypatch):
+    monkeypatch.setattr(rating, "numba_available", lambda: False)
+    monkeypatch.delenv(rating.KERNEL_VARIABLE, raising=False)
+    assert rating.choose_kernel() == "numpy"
+    with pytest.raises(ValueError, match="numba"):
+        rating.choose_kernel("numba")
+
+
+@pytest.mark.parametrize("kernel", ["numpy", "numba"])
+def test_cancel_stops_each_kernel(kernel):
+    z = np.random.default_rng(0).random((400, 400))
+    calls = []
+
+    def progress(fraction):
+        calls.append(fraction)
+        return len(calls) < 3
+
+    with pytest.raises(rating.Cancelled):
+        rating.rate_dem(z, progress=progress, kernel=kernel, chunk_cells=20_000)
+    assert len(calls) == 3
