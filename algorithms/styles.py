@@ -34,14 +34,29 @@ def stroke_symbol(colour, pen_style):
         "line_style": pen_style, "capstyle": "round", "joinstyle": "round"})
 
 
-def sketch_renderer():
+STROKE_TYPE_FIELD = "stroke_type"
+
+
+def sketch_renderer(attribute=STROKE_TYPE_FIELD):
     categories = [QgsRendererCategory(value, stroke_symbol(colour, pen), label)
                   for value, label, colour, pen in SYMBOLS]
-    return QgsCategorizedSymbolRenderer("stroke_type", categories)
+    return QgsCategorizedSymbolRenderer(attribute, categories)
+
+
+def stroke_type_field(layer):
+    """The stroke type's field as the format stored it: a shapefile cuts field names to 10
+    characters ('stroke_typ'), and a renderer on the full name would draw nothing."""
+    names = layer.fields().names()
+    if STROKE_TYPE_FIELD in names:
+        return STROKE_TYPE_FIELD
+    for name in names:
+        if len(name) >= 8 and STROKE_TYPE_FIELD.startswith(name.lower()):
+            return name
+    return STROKE_TYPE_FIELD
 
 
 def apply_style(layer):
-    layer.setRenderer(sketch_renderer())
+    layer.setRenderer(sketch_renderer(stroke_type_field(layer)))
     layer.triggerRepaint()
 
 
