@@ -60,10 +60,12 @@ def load_dem(size):
     small = SHARED / "N44W072.hgt"
     big = SHARED / "N43E006_N43E007_mosaic.tif"
     if size <= 1200 and small.exists():
-        z = gdal.Open(str(small)).GetRasterBand(1).ReadAsArray(0, 0, size, size)
+        dataset = gdal.Open(str(small))  # keep it referenced while its band is read
+        z = dataset.GetRasterBand(1).ReadAsArray(0, 0, size, size)
         return z.astype(np.float64), f"SRTM3 {small.name}, {size} x {size} crop"
     if big.exists():
-        z = gdal.Open(str(big)).GetRasterBand(1).ReadAsArray().astype(np.float64)
+        dataset = gdal.Open(str(big))
+        z = dataset.GetRasterBand(1).ReadAsArray().astype(np.float64)
         z[z < -1000] = 0.0  # the mosaic's few voids: sea level, so every cell is rated
         return mirrored(z, size), f"SRTM3 {big.name} mirrored to {size} x {size}"
     return synthetic_dem(size), f"synthetic fractal {size} x {size} (no ../shared/data)"
@@ -90,18 +92,22 @@ def kernels():
 def isolated_run(size, kernel):
     """Rate a size x size DEM in a fresh process: seconds, peak RSS and the RSS before."""
     code = f"""
-import json, resource, sys, time
+import json, sys, time
 sys.path.insert(0, {str(REPO / 'bench')!r})
 import bench_rating as b
 dem, _ = b.load_dem({size})
 if {kernel!r} == "numba":
     b.rate(dem[:50, :50], "numba")  # compile outside the timing
-with open("/proc/self/status") as f:
-    before = [int(l.split()[1]) for l in f if l.startswith("VmRSS")][0]
+def status(key):
+    with open("/proc/self/status") as f:
+        return [int(l.split()[1]) for l in f if l.startswith(key)][0]
+before = status("VmRSS")
+with open("/proc/self/clear_refs", "w") as f:
+    f.write("5")  # reset the peak, so building the test DEM does not count
 t = time.perf_counter()
 b.rate(dem, {kernel!r})
 seconds = time.perf_counter() - t
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+peak = status("VmHWM")
 print(json.dumps({{"seconds": seconds, "peak_kb": peak, "before_kb": before}}))
 """
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
@@ -206,8 +212,8 @@ def main():
             before = r["before_kb"] / 1024
             target = "60" if kernel == "numpy" else "10"
             print(f"  {kernel:<6} {r['seconds']:7.1f} s (target <= {target} s)   peak RSS "
-                  f"{peak:6.0f} MiB = {peak / dem_mb:4.1f}x the DEM (target <= 8x); "
-                  f"{(peak - before) / dem_mb:4.1f}x above the process with the DEM loaded")
+                  f"{peak:6.0f} MiB = {peak / dem_mb:4.1f}x the DEM (target <= 8x), of which "
+                  f"{before:.0f} MiB is the interpreter, libraries and the DEM itself")
 
 
 if __name__ == "__main__":

@@ -324,29 +324,30 @@ def _visvalingam(z, valid, spacing, z_factor, use_distance, report):
         nxt[a] = c
         prev[c] = a
         # Recompute the two neighbours (ends are no candidates and stay at infinity).
-        for nb in (a, c):
-            neighbour = is_cand[nb]
-            nb = nb[neighbour]
-            nb_prev, nb_next = prev[nb], nxt[nb]
-            new_area = _signed_area(zf, nb_prev, nb, nb_next)
-            sign[nb] = np.sign(new_area)
-            if use_distance:
-                new_key = _distance(new_area, zf, nb_prev, nb_next, dx_cell[nb], z_factor)
-            else:
-                new_key = np.abs(new_area)
-            old_key = key[nb]
-            key[nb] = new_key
-            # Blocks other than b's (refreshed below): lower the minimum, or recompute it
-            # when the old key was the minimum and has risen.
-            nb_block = nb // block
-            other = nb_block != row_block[neighbour]
-            nb_block, new_key, old_key = nb_block[other], new_key[other], old_key[other]
-            current = flat_block_min[nb_block]
-            flat_block_min[nb_block] = np.minimum(current, new_key)
-            stale = (old_key == current) & (new_key > old_key)
-            if stale.any():
-                redo = nb_block[stale]
-                flat_block_min[redo] = flat_keys.take(redo, axis=0).min(axis=1)
+        nb = np.concatenate((a, c))
+        neighbour = is_cand[nb]
+        nb = nb[neighbour]
+        nb_prev, nb_next = prev[nb], nxt[nb]
+        new_area = _signed_area(zf, nb_prev, nb, nb_next)
+        sign[nb] = np.sign(new_area)
+        if use_distance:
+            new_key = _distance(new_area, zf, nb_prev, nb_next, dx_cell[nb], z_factor)
+        else:
+            new_key = np.abs(new_area)
+        old_key = key[nb]
+        key[nb] = new_key
+        # Blocks other than b's (refreshed below): lower the minimum, or recompute it when
+        # the old key was the minimum and has risen.  a and c never share such a block (b
+        # lies between them), so the writes below never collide.
+        nb_block = nb // block
+        other = nb_block != np.concatenate((row_block, row_block))[neighbour]
+        nb_block, new_key, old_key = nb_block[other], new_key[other], old_key[other]
+        current = flat_block_min[nb_block]
+        flat_block_min[nb_block] = np.minimum(current, new_key)
+        stale = (old_key == current) & (new_key > old_key)
+        if stale.any():
+            redo = nb_block[stale]
+            flat_block_min[redo] = flat_keys.take(redo, axis=0).min(axis=1)
         flat_block_min[row_block] = flat_keys.take(row_block, axis=0).min(axis=1)
 
     ratings = np.empty((n_prof, n))
