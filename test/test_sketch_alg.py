@@ -276,7 +276,8 @@ def nearer_envelope(Y, d, u, sides=(-1, 0)):
     for shift in (-1, 0):
         k = np.floor(u - 0.5).astype(int)
         k = np.where(at_centre, centre.astype(int) + shift, k)
-        ok = (k >= 0) & (k <= n - 2) & ((at_centre & (shift in sides)) | (~at_centre & (shift == 0)))
+        counted = np.where(at_centre, shift in sides, shift == 0)
+        ok = (k >= 0) & (k <= n - 2) & counted
         kk = np.clip(k, 0, n - 2)
         t = np.where(at_centre, -shift, u - 0.5 - kk)
         with np.errstate(invalid="ignore"):
