@@ -27,7 +27,8 @@ from ..core import rating
 from ..core.errors import Cancelled
 from . import outputs
 from .base import TerrainSketchAlgorithm
-from .raster_input import METRIC_KEYS, gdal_error_message, load_raster_layer, prepare_dem
+from .raster_input import (METRIC_KEYS, gdal_error_message, load_raster_layer, prepare_dem,
+                           rating_kernel)
 
 ICON_PATH = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons", "terrain_sketch.svg")
 
@@ -153,9 +154,10 @@ class RateCells(TerrainSketchAlgorithm):
             feedback.setProgress(5.0 + 90.0 * fraction)
             return not feedback.isCanceled()
 
+        kernel = rating_kernel(feedback)
         try:
             row_rating, col_rating = rating.rate_dem(
-                dem, valid, metric, row_spacing, col_spacing, z_factor, progress)
+                dem, valid, metric, row_spacing, col_spacing, z_factor, progress, kernel=kernel)
         except Cancelled:
             raise QgsProcessingException(self.tr("Cancelled")) from None
         if feedback.isCanceled():
