@@ -178,7 +178,7 @@ def spy(monkeypatch):
     calls = []
 
     def fake_rate_dem(dem, valid=None, metric=0, row_spacing=1.0, col_spacing=1.0,
-                      z_factor=1.0, progress=None):
+                      z_factor=1.0, progress=None, **_options):
         calls.append(dict(dem=np.array(dem), valid=np.array(valid), metric=metric,
                           row_spacing=np.array(row_spacing, dtype=float),
                           col_spacing=float(col_spacing), z_factor=z_factor))
