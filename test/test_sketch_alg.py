@@ -893,8 +893,15 @@ def test_model_file_runs_in_qgis_process(qgis_process, run_sketch, bigtujunga150
     model_file = tmp_path / "sketch_a_dem.model3"
     assert chain_model().toFile(str(model_file))
     strokes, layout = tmp_path / "qp_s.gpkg", tmp_path / "qp_l.gpkg"
+    # The outputs' parameter names depend on the QGIS version ("sketch:STROKES" in 3.22,
+    # "strokes" in 3.40): ask the model read back from the file.
+    from qgis.core import QgsProcessingModelAlgorithm
+
+    loaded = QgsProcessingModelAlgorithm()
+    assert loaded.fromFile(str(model_file))
+    names = {d.description(): d.name() for d in loaded.destinationParameterDefinitions()}
     done = qgis_process("run", str(model_file), f"--DEM={bigtujunga150}",
-                        f"--sketch:STROKES={strokes}", f"--sketch:LAYOUT={layout}")
+                        f"--{names['Strokes']}={strokes}", f"--{names['Layout']}={layout}")
     assert done.returncode == 0, f"qgis_process failed:\n{done.stdout}\n{done.stderr}"
     direct = defaults(bigtujunga150, tmp_path / "s.gpkg", tmp_path / "l.gpkg", VIEW=WEST)
     run_sketch(direct)
