@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 from qgis.core import (
+    Qgis,
     QgsCoordinateReferenceSystem,
     QgsCoordinateTransform,
     QgsFeature,
@@ -30,7 +31,12 @@ from qgis.core import (
     QgsProcessingParameterRasterLayer,
     QgsWkbTypes,
 )
-from qgis.PyQt.QtCore import QCoreApplication, QVariant
+from qgis.PyQt.QtCore import QCoreApplication
+
+try:
+    from qgis.PyQt.QtCore import QVariant
+except ImportError:  # Qt 6 builds
+    QVariant = None
 from qgis.PyQt.QtGui import QIcon
 
 from ..core import corecells, rating, sketch, views
@@ -46,12 +52,22 @@ STAT_NAMES = (("TOLERANCE", "tolerance used"), ("N_CORE", "core cells"),
               ("N_STROKE_CELLS", "cells in p-strokes"))
 
 
+# QgsField takes QMetaType types from QGIS 3.38 on (QVariant ones are deprecated there and gone
+# with Qt 6); 3.22 accepts only QVariant types.
+if Qgis.QGIS_VERSION_INT >= 33800:
+    from qgis.PyQt.QtCore import QMetaType
+
+    _STRING, _INT, _DOUBLE = QMetaType.Type.QString, QMetaType.Type.Int, QMetaType.Type.Double
+else:
+    _STRING, _INT, _DOUBLE = QVariant.String, QVariant.Int, QVariant.Double
+
+
 def stroke_fields():
     fields = QgsFields()
-    fields.append(QgsField("stroke_type", QVariant.String, len=12))
+    fields.append(QgsField("stroke_type", _STRING, len=12))
     for name in ("profile", "first_cell", "last_cell", "n_cells", "n_core"):
-        fields.append(QgsField(name, QVariant.Int))
-    fields.append(QgsField("max_rating", QVariant.Double))
+        fields.append(QgsField(name, _INT))
+    fields.append(QgsField("max_rating", _DOUBLE))
     return fields
 
 
