@@ -12,11 +12,13 @@ these say which parameter is wrong, why, and what to do, for every algorithm tha
 Input rasters are opened here (QGIS keeps them in the context for processAlgorithm) without
 GDAL writing NAME.aux.xml beside them (see ``raster_input.no_new_sidecars``).
 """
+import functools
 import math
 import os
 
 from qgis.core import (
     QgsProcessingAlgorithm,
+    QgsProcessingParameterBand,
     QgsProcessingParameterEnum,
     QgsProcessingParameterNumber,
     QgsProcessingParameterRasterLayer,
@@ -44,11 +46,35 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
     # What each raster parameter should be, for messages ("Give a ... raster").
     RASTER_KINDS = {"RATING": "rating raster (the output of 'Rate cells')"}
 
+    def __init_subclass__(cls, **kwargs):
+        """Wrap each subclass's processAlgorithm so that, however it ends, the input rasters
+        it opened are closed without leaving NAME.aux.xml beside them."""
+        super().__init_subclass__(**kwargs)
+        process = cls.__dict__.get("processAlgorithm")
+        if process is None or getattr(process, "closes_inputs", False):
+            return
+
+        @functools.wraps(process)
+        def process_algorithm(self, parameters, context, feedback):
+            paths = raster_input.inputs_without_sidecars(self, parameters)
+            try:
+                return process(self, parameters, context, feedback)
+            finally:
+                raster_input.close_without_sidecars(paths, context)
+
+        process_algorithm.closes_inputs = True
+        cls.processAlgorithm = process_algorithm
+
     def checkParameterValues(self, parameters, context):  # noqa: N802 (QGIS's name)
+        paths = raster_input.inputs_without_sidecars(self, parameters)
         problem = self.parameterProblem(parameters, context)
         if problem:
-            return False, problem
-        return super().checkParameterValues(parameters, context)
+            ok = False
+        else:
+            ok, problem = super().checkParameterValues(parameters, context)
+        if not ok:  # nothing will run: close what qgis_process opened, without sidecars
+            raster_input.close_without_sidecars(paths, context)
+        return ok, problem
 
     def parameterProblem(self, parameters, context):  # noqa: N802
         """The first problem with ``parameters`` as a message, or None."""
@@ -64,6 +90,8 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
                 problem = self._number_problem(definition, value)
             elif isinstance(definition, QgsProcessingParameterEnum):
                 problem = self._enum_problem(definition, value)
+            elif isinstance(definition, QgsProcessingParameterBand):
+                problem = self._band_problem(definition, value, parameters, context)
             else:
                 problem = None
             if problem:
@@ -71,10 +99,15 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
         return self._destination_problem(parameters, input_paths)
 
     def _raster_problem(self, name, value, context, input_paths):
+        if hasattr(value, "source"):  # a layer object
+            input_paths[os.path.realpath(raster_input.source_path(value))] = name
+            return None
         if not isinstance(value, str) or not value:
             return None
-        if QgsProcessingUtils.mapLayerFromString(value, context, False) is not None:
-            return None  # a layer of the project, already open
+        layer = QgsProcessingUtils.mapLayerFromString(value, context, False)
+        if layer is not None:  # already open: a project layer, or qgis_process opened it
+            input_paths[os.path.realpath(raster_input.source_path(layer))] = name
+            return None
         problem = raster_input.raster_source_problem(
             name, value, self.RASTER_KINDS.get(name, "DEM"))
         if problem:
@@ -114,6 +147,21 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
         return tr("{0} ({1}) must be one of {2}; not {3}.").format(
             definition.name(), definition.description(),
             ", ".join("{0} ({1})".format(i, option) for i, option in enumerate(options)), value)
+
+    def _band_problem(self, definition, value, parameters, context):
+        number = _number(value)
+        parent = definition.parentLayerParameterName()
+        source = parameters.get(parent)
+        if number is None or not parent or not isinstance(source, str):
+            return None
+        layer = QgsProcessingUtils.mapLayerFromString(source, context, False)
+        if layer is None or not hasattr(layer, "bandCount"):
+            return None
+        count = layer.bandCount()
+        if number != int(number) or not 1 <= number <= count:
+            return tr("{0}: band {1} does not exist; {2} has {3} band(s). Set {0} to a band "
+                      "from 1 to {3}.").format(definition.name(), value, parent, count)
+        return None
 
     def _destination_problem(self, parameters, input_paths):
         seen = {}

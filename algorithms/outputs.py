@@ -229,6 +229,7 @@ class StagedSinks:
             suffix = QFileInfo(destination).completeSuffix()
             if QgsVectorFileWriter.driverForExtension(suffix):
                 return self._open_staged(name, destination, value, fields, wkb_type, crs)
+            make_folder(name, destination)  # QGIS picks the format; the folder is ours to make
         sink, dest_id = self.algorithm.parameterAsSink(self.parameters, name, self.context,
                                                        fields, wkb_type, crs)
         if sink is None:

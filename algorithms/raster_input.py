@@ -132,6 +132,43 @@ def raster_source_problem(name, value, what="DEM"):
                   name, path, ": " + gdal_error_message() if gdal_error_message() else "", what)
 
 
+def inputs_without_sidecars(algorithm, parameters):
+    """Paths of the algorithm's raster inputs (given as file names) that have no PAM sidecar."""
+    from qgis.core import QgsProcessingParameterRasterLayer
+
+    paths = []
+    for definition in algorithm.parameterDefinitions():
+        value = parameters.get(definition.name())
+        if isinstance(definition, QgsProcessingParameterRasterLayer) and isinstance(value, str):
+            path = source_path(value)
+            if os.path.isfile(path) and not _has_pam_sidecar(path):
+                paths.append(os.path.realpath(path))
+    return paths
+
+
+def close_without_sidecars(paths, context):
+    """Close the input layers the context opened for ``paths`` and remove the NAME.aux.xml
+    GDAL wrote on closing them.
+
+    qgis_process opens the input layers itself, before any code of ours runs, so GDAL keeps
+    the statistics QGIS computes and writes them beside the input when the layer closes.
+    ``paths`` had no sidecar when the algorithm started, so one found now is that one.
+    """
+    if not paths:
+        return
+    store = context.temporaryLayerStore()
+    for layer in list(store.mapLayers().values()):
+        if os.path.realpath(source_path(layer)) in paths:
+            store.removeMapLayer(layer)  # deletes the layer: GDAL closes the dataset now
+    for path in paths:
+        sidecar = path + ".aux.xml"
+        if os.path.isfile(sidecar):
+            try:
+                os.remove(sidecar)
+            except OSError:
+                pass
+
+
 def load_raster_layer(algorithm, parameters, name, context):
     """``algorithm.parameterAsRasterLayer`` without leaving a PAM sidecar beside the file."""
     value = parameters.get(name)
