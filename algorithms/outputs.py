@@ -87,6 +87,36 @@ def folder_problem(name, path):
     return None
 
 
+def os_reason(path, size=1 << 20):
+    """What the operating system says when writing ``size`` bytes beside ``path`` (the
+    disk is full, the folder is read-only...), or None when that works.
+
+    GDAL and SQLite often report only their own symptom ("Write error at scanline 0", "no
+    such table") after the system refused a write."""
+    folder = _existing_ancestor(os.path.dirname(os.path.abspath(path)))
+    try:
+        with tempfile.NamedTemporaryFile(prefix=".terrain-sketch-probe-", dir=folder) as probe:
+            probe.write(b"\0" * size)
+            probe.flush()
+            os.fsync(probe.fileno())
+    except OSError as error:
+        return error.strerror or str(error)
+    return None
+
+
+def write_failure(name, path, reason, temporary=None):
+    """The exception for a failed write of output ``name`` to ``path``: the user's path, the
+    system's reason when there is one, then the library's."""
+    reason = str(reason or tr("unknown error"))
+    if temporary:
+        reason = reason.replace(temporary, path)
+    system = os_reason(path)
+    if system and system.lower() not in reason.lower():
+        reason = "{0} ({1})".format(system, reason)
+    return QgsProcessingException(tr("{0}: could not write '{1}': {2}").format(
+        name, path, reason))
+
+
 def make_folder(name, path):
     """Create the folder of output ``path`` if needed; a clear error if that is impossible."""
     folder = os.path.dirname(os.path.abspath(path))
@@ -164,19 +194,18 @@ def remove_dataset(path):
 class _Sink:
     """A feature sink whose failures raise, naming the parameter and the destination."""
 
-    def __init__(self, sink, name, destination):
+    def __init__(self, sink, name, destination, temporary=None):
         self._sink = sink
         self.name = name
         self.destination = destination
+        self.temporary = temporary
 
     def addFeature(self, feature, flags=None):  # noqa: N802 (QGIS's name)
         ok = self._sink.addFeature(feature) if flags is None else \
             self._sink.addFeature(feature, flags)
         if not ok:
             reason = self._sink.lastError() if hasattr(self._sink, "lastError") else ""
-            raise QgsProcessingException(tr("{0}: could not write a feature to '{1}': {2}")
-                                         .format(self.name, self.destination,
-                                                 reason or tr("unknown error")))
+            raise write_failure(self.name, self.destination, reason, self.temporary)
         return True
 
     def close(self):
@@ -187,8 +216,7 @@ class _Sink:
         if sip.ispyowned(sink):
             sip.delete(sink)  # closes the file now, not when Python gets round to it
         if error:
-            raise QgsProcessingException(tr("{0}: could not write '{1}': {2}").format(
-                self.name, self.destination, error))
+            raise write_failure(self.name, self.destination, error, self.temporary)
 
 
 class StagedSinks:
@@ -252,12 +280,11 @@ class StagedSinks:
                                                            wkb_type, crs, options)
         except QgsProcessingException as error:
             remove_dataset(temporary)
-            raise QgsProcessingException(tr("{0}: could not create '{1}': {2}").format(
-                name, final, str(error).replace(temporary, final))) from None
+            raise write_failure(name, final, error, temporary) from None
         if sink is None:
             remove_dataset(temporary)
-            raise QgsProcessingException(tr("{0}: could not create '{1}'.").format(name, final))
-        handle = _Sink(sink, name, final)
+            raise write_failure(name, final, None)
+        handle = _Sink(sink, name, final, temporary)
         self._staged.append((handle, temporary, final, name, value))
         return handle, final
 

@@ -190,20 +190,22 @@ class RateCells(TerrainSketchAlgorithm):
 
         def failed(reason=None):
             # Name the user's file, not the temporary one, and say why.
-            reason = (reason or gdal_error_message() or self.tr("unknown error"))
-            return QgsProcessingException(self.tr("OUTPUT: could not write '{0}': {1}").format(
-                destination, str(reason).replace(temporary, destination)))
+            return outputs.write_failure(self.OUTPUT, destination,
+                                         reason or gdal_error_message(), temporary)
 
         height, width = valid.shape
         geotransform = info.geotransform
-        dataset = None
+        dataset = out_band = None
         try:
+            # With gdal.UseExceptions() (QGIS >= 3.34) GDAL raises; the reason is kept as text,
+            # never chained: the GDAL frames in a traceback would keep the file open.
+            reason = None
             try:
                 dataset = driver.Create(temporary, width, height, 2, gdal.GDT_Float64, options)
-            except RuntimeError as error:  # gdal.UseExceptions() is on (QGIS >= 3.34)
-                raise failed(error) from None
+            except RuntimeError as error:
+                reason = str(error)
             if dataset is None:
-                raise failed()
+                raise failed(reason)
             dataset.SetGeoTransform(geotransform)
             crs = layer.crs()
             if crs.isValid():
@@ -225,24 +227,28 @@ class RateCells(TerrainSketchAlgorithm):
                 try:
                     written = out_band.WriteArray(values)
                 except (RuntimeError, ValueError) as error:
-                    raise failed(error) from None
+                    written, reason = -1, str(error)
                 if written != 0:
-                    raise failed()
+                    raise failed(reason)
+                feedback.setProgress(95 + 2 * index)
                 if feedback.isCanceled():
                     raise QgsProcessingException(self.tr("Cancelled: nothing was written."))
+            gdal.ErrorReset()  # so that only an error of the flush below counts
             try:
                 dataset.FlushCache()
             except RuntimeError as error:
-                raise failed(error) from None
-            if gdal.GetLastErrorType() >= gdal.CE_Failure and gdal_error_message():
-                raise failed()
+                reason = str(error)
+            if reason or (gdal.GetLastErrorType() >= gdal.CE_Failure and gdal_error_message()):
+                raise failed(reason)
             dataset = None  # closes the file: everything is on disk now
             if feedback.isCanceled():
                 raise QgsProcessingException(self.tr("Cancelled: nothing was written."))
             # One atomic rename: an existing output is either the old file or the new one.
             outputs.replace_with(self.OUTPUT, temporary, destination)
         except BaseException:
-            dataset = None
+            # Drop every reference (a band keeps its dataset open) so the file is closed, even
+            # while the traceback keeps this frame alive.
+            out_band = dataset = None
             _delete_dataset(driver, temporary)
             raise
         feedback.pushInfo(self.tr("Wrote {0}").format(destination))
