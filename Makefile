@@ -1,7 +1,11 @@
 # Terrain Sketch: set-up and run targets for a Debian 12 machine.
 #
 #   make demo    install what is missing, make a sample DEM and rate it with qgis_process
-#   make test    install what is missing, run the test suite (pytest, headless)
+#   make test    install what is missing, run the test suite (pytest, headless) on the host's
+#                QGIS 3.22, then the QGIS-facing tests on QGIS 3.40 LTR in a Debian trixie
+#                chroot (scripts/qgis340_chroot.sh; built once into /var/cache/terrain-sketch,
+#                skipped with a message where that is impossible; QGIS340=no skips it)
+#   make test-qgis340   only the QGIS 3.40 part
 #   make bench   run the rating benchmark
 #
 # Debian packages are installed only when one is missing (apt-get update first; sudo unless
@@ -19,13 +23,14 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 export QT_QPA_PLATFORM ?= offscreen
 
-.PHONY: all deps venv test demo bench clean help
+.PHONY: all deps venv test test-qgis340 demo bench clean help
 
 all: help
 
 help:
 	@echo "make demo   - rate a sample DEM headless with qgis_process (outputs in build/demo/)"
-	@echo "make test   - run the tests"
+	@echo "make test   - run the tests (QGIS 3.22 here, then 3.40 LTR in a trixie chroot)"
+	@echo "make test-qgis340 - only the QGIS 3.40 LTR part"
 	@echo "make bench  - run the rating benchmark"
 	@echo "make clean  - remove build/ and .venv/"
 
@@ -50,8 +55,18 @@ $(VENV_STAMP): requirements-test.txt | deps
 	@$(VENV_PYTHON) -c "import qgis.core, osgeo.gdal, pytest, pytest_qgis, hypothesis, rdp, simplification"
 	touch $@
 
+QGIS340 ?= yes
+
 test: venv
 	$(VENV_PYTHON) -m pytest
+	@if [ "$(QGIS340)" = yes ]; then $(MAKE) --no-print-directory test-qgis340; \
+	 else echo "QGIS 3.40 tests not run (QGIS340=$(QGIS340))"; fi
+
+# Status 77 from the script: no chroot possible here (not root, no mirror...): say so, pass.
+test-qgis340:
+	@bash scripts/qgis340_chroot.sh test; rc=$$?; \
+	if [ $$rc = 77 ]; then echo "*** QGIS 3.40 LTR tests SKIPPED: see the reason above ***"; \
+	elif [ $$rc != 0 ]; then exit $$rc; fi
 
 demo: deps
 	bash scripts/demo.sh
