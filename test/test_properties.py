@@ -6,7 +6,8 @@ What each property claims, precisely:
   bit for bit, for all three metrics (the metrics depend on elevation differences only, and
   differences of integers are exact in float64).
 * scale: for the effective-area metric, rating(k z) = k rating(z) exactly when k is a power
-  of two (every operation then scales exactly); for other k, to 1e-9 relative, on profiles
+  of two (every operation then scales exactly, short of underflow into subnormal numbers, which
+  the profiles here avoid); for other k, to 1e-9 relative, on profiles
   where no two candidates ever tie (scaling by k rounds, which can break an exact tie the
   other way); and rating(z, z_factor=k) = k rating(z) bit for bit for every k, because the
   core rates raw elevations and scales afterwards (SPEC section 1).
@@ -58,8 +59,11 @@ def integer_profiles(min_size=3, max_size=40, low=-10_000, high=10_000, gaps=Tru
         lambda values: np.array([np.nan if v is None else float(v) for v in values]))
 
 
-float_profiles = st.lists(st.floats(-5000, 5000, allow_nan=False, width=64),
-                          min_size=3, max_size=40).map(np.array)
+# Magnitudes of at least 1e-6 (or 0): scaling by 2**-8 then never underflows into subnormals,
+# where halving drops bits.
+float_profiles = st.lists(
+    st.floats(-5000, 5000, allow_nan=False, width=64).filter(lambda v: v == 0 or abs(v) >= 1e-6),
+    min_size=3, max_size=40).map(np.array)
 
 
 # ---------------------------------------------------------------------------------- ties
