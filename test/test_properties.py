@@ -9,8 +9,9 @@ What each property claims, precisely:
   of two (every operation then scales exactly, short of underflow into subnormal numbers, which
   the profiles here avoid); for other k, to 1e-9 relative, on profiles
   where no two candidates ever tie (scaling by k rounds, which can break an exact tie the
-  other way); and rating(z, z_factor=k) = k rating(z) bit for bit for every k, because the
-  core rates raw elevations and scales afterwards (SPEC section 1).
+  other way), and to 1e-12 of the profile's scale absolutely (the exact zero area of collinear
+  cells can round to a tiny non-zero one); and rating(z, z_factor=k) = k rating(z) bit for bit
+  for every k, because the core rates raw elevations and scales afterwards (SPEC section 1).
 * mirror: reversing a profile reverses its ratings, bit for bit, for all three metrics, on
   profiles without ties in the elimination (Visvalingam: two candidates of equal non-zero
   metric at one step; Douglas-Peucker: two points of equal largest offset in one section).
@@ -142,7 +143,9 @@ def test_scaling_by_a_power_of_two_scales_area_ratings_exactly(z, exponent):
 @given(integer_profiles(gaps=False), st.floats(0.01, 100.0))
 def test_scaling_by_any_factor_scales_area_ratings(z, k):
     assume(not has_tie(z, AREA))
-    np.testing.assert_allclose(rate(k * z), k * rate(z), rtol=1e-9, atol=0)
+    # Collinear cells have area exactly 0, which k * z can round to about 1e-16 of the scale.
+    scale = k * (np.abs(z).max() + 1) * z.size
+    np.testing.assert_allclose(rate(k * z), k * rate(z), rtol=1e-9, atol=1e-12 * scale)
 
 
 @PROPERTY
@@ -278,6 +281,8 @@ def check_never_below_nearer(Y, pieces, d):
     eps = 1e-9 * scale
     for piece in pieces:
         mids = 0.5 * (piece[1:] + piece[:-1])
+        # a sliver's midpoint can round onto its end (no float between): that is a vertex
+        mids = mids[(mids[:, 0] != piece[1:, 0]) & (mids[:, 0] != piece[:-1, 0])]
         for (u, y), is_vertex in [(p, True) for p in piece] + [(p, False) for p in mids]:
             if is_vertex:
                 own, _ = profile_at(Y[d], u)
