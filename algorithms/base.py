@@ -10,15 +10,20 @@ these say which parameter is wrong, why, and what to do, for every algorithm tha
   cannot be written.
 
 Input rasters are opened here (QGIS keeps them in the context for processAlgorithm) without
-GDAL writing NAME.aux.xml beside them (see ``raster_input.no_new_sidecars``).
+GDAL writing NAME.aux.xml beside them (see ``raster_input.no_new_sidecars``); qgis_process
+opens them before us, so they are closed when the algorithm ends and what closing wrote is
+undone (``raster_input.release_inputs``).
 """
 import functools
 import math
 import os
+import traceback
 
 from qgis.core import (
     QgsProcessingAlgorithm,
+    QgsProcessingException,
     QgsProcessingParameterBand,
+    QgsProcessingParameterDefinition,
     QgsProcessingParameterEnum,
     QgsProcessingParameterNumber,
     QgsProcessingParameterRasterLayer,
@@ -31,6 +36,14 @@ from . import outputs, raster_input
 
 def tr(string):
     return QCoreApplication.translate("TerrainSketch", string)
+
+
+def _is_null(value):
+    """None, or the NULL QVariant qgis_process passes for an empty value."""
+    if value is None:
+        return True
+    is_null = getattr(value, "isNull", None)
+    return type(value).__name__ == "QVariant" and callable(is_null) and is_null()
 
 
 def _number(value):
@@ -48,7 +61,8 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
 
     def __init_subclass__(cls, **kwargs):
         """Wrap each subclass's processAlgorithm so that, however it ends, the input rasters
-        it opened are closed without leaving NAME.aux.xml beside them."""
+        it opened are closed without leaving NAME.aux.xml beside them or statistics written
+        into a VRT, and an unexpected Python error becomes a message, not a traceback."""
         super().__init_subclass__(**kwargs)
         process = cls.__dict__.get("processAlgorithm")
         if process is None or getattr(process, "closes_inputs", False):
@@ -56,24 +70,39 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
 
         @functools.wraps(process)
         def process_algorithm(self, parameters, context, feedback):
-            paths = raster_input.inputs_without_sidecars(self, parameters)
+            guard = raster_input.guard_inputs(self, parameters)
+            failure = None
             try:
                 return process(self, parameters, context, feedback)
+            except QgsProcessingException:
+                raise
+            except MemoryError:
+                failure = tr("Not enough memory for this DEM: clip it (Raster > Extraction > "
+                             "Clip) or resample it to larger cells (gdalwarp -tr), then run "
+                             "again.")
+            except Exception as error:  # noqa: BLE001 -- a message, not a bare traceback
+                if feedback is not None:
+                    feedback.pushDebugInfo(traceback.format_exc())
+                failure = tr("{0} failed unexpectedly ({1}: {2}). Nothing was written. This "
+                             "is a bug in Terrain Sketch: please report it with the log.").format(
+                                 self.displayName(), type(error).__name__, error)
             finally:
-                raster_input.close_without_sidecars(paths, context)
+                raster_input.release_inputs(guard, context)
+            # Raised outside the handler, so no traceback (holding open files) is chained.
+            raise QgsProcessingException(failure)
 
         process_algorithm.closes_inputs = True
         cls.processAlgorithm = process_algorithm
 
     def checkParameterValues(self, parameters, context):  # noqa: N802 (QGIS's name)
-        paths = raster_input.inputs_without_sidecars(self, parameters)
+        guard = raster_input.guard_inputs(self, parameters)
         problem = self.parameterProblem(parameters, context)
         if problem:
             ok = False
         else:
             ok, problem = super().checkParameterValues(parameters, context)
         if not ok:  # nothing will run: close what qgis_process opened, without sidecars
-            raster_input.close_without_sidecars(paths, context)
+            raster_input.release_inputs(guard, context)
         return ok, problem
 
     def parameterProblem(self, parameters, context):  # noqa: N802
@@ -82,10 +111,14 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
         for definition in self.parameterDefinitions():
             name = definition.name()
             value = parameters.get(name)
-            if value is None:
-                continue
+            if _is_null(value):
+                value = None
+                if not isinstance(definition, QgsProcessingParameterRasterLayer):
+                    continue
             if isinstance(definition, QgsProcessingParameterRasterLayer):
-                problem = self._raster_problem(name, value, context, input_paths)
+                optional = bool(definition.flags()
+                                & QgsProcessingParameterDefinition.Flag.FlagOptional)
+                problem = self._raster_problem(name, value, context, input_paths, optional)
             elif isinstance(definition, QgsProcessingParameterNumber):
                 problem = self._number_problem(definition, value)
             elif isinstance(definition, QgsProcessingParameterEnum):
@@ -98,12 +131,18 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
                 return problem
         return self._destination_problem(parameters, input_paths)
 
-    def _raster_problem(self, name, value, context, input_paths):
+    def _raster_problem(self, name, value, context, input_paths, optional=False):
         if hasattr(value, "source"):  # a layer object
             input_paths[os.path.realpath(raster_input.source_path(value))] = name
             return None
-        if not isinstance(value, str) or not value:
+        if value is None:
+            value = ""
+        if not isinstance(value, str):
             return None
+        if not value.strip():
+            return None if optional else tr(
+                "{0}: no raster given. Give the path of a {1}.").format(
+                    name, self.RASTER_KINDS.get(name, "DEM"))
         layer = QgsProcessingUtils.mapLayerFromString(value, context, False)
         if layer is not None:  # already open: a project layer, or qgis_process opened it
             input_paths[os.path.realpath(raster_input.source_path(layer))] = name
@@ -125,6 +164,9 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
         number = _number(value)
         name = definition.name()
         if number is None:
+            if isinstance(value, str) and value.strip():
+                return tr("{0} ({1}) must be a number, not '{2}'.").format(
+                    name, definition.description(), value)
             return None  # expressions, properties: QGIS evaluates them
         if math.isnan(number) or math.isinf(number):
             return tr("{0} ({1}) must be a finite number, not {2}.").format(

@@ -107,7 +107,7 @@ def os_reason(path, size=1 << 20):
 def write_failure(name, path, reason, temporary=None):
     """The exception for a failed write of output ``name`` to ``path``: the user's path, the
     system's reason when there is one, then the library's."""
-    reason = str(reason or tr("unknown error"))
+    reason = " ".join(str(reason or tr("unknown error")).split())  # one line
     if temporary:
         reason = reason.replace(temporary, path)
     system = os_reason(path)

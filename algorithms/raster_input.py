@@ -68,7 +68,8 @@ def gdal_quietly(function, *args, **kwargs):
 
 
 def gdal_error_message():
-    return (gdal.GetLastErrorMsg() or "").strip()
+    """GDAL's last error, on one line (GDAL 3.10 appends "May be caused by: ..." lines)."""
+    return " ".join((gdal.GetLastErrorMsg() or "").split())
 
 
 def source_path(layer_or_source):
@@ -132,41 +133,80 @@ def raster_source_problem(name, value, what="DEM"):
                   name, path, ": " + gdal_error_message() if gdal_error_message() else "", what)
 
 
-def inputs_without_sidecars(algorithm, parameters):
-    """Paths of the algorithm's raster inputs (given as file names) that have no PAM sidecar."""
+# A VRT is its own metadata store: GDAL writes the statistics QGIS computes into the .vrt
+# itself when it closes, even when it was opened read-only.  Such inputs (small XML files) are
+# kept as they were and put back if closing rewrote them.
+_SELF_WRITING_SUFFIXES = (".vrt",)
+_MAX_KEPT_BYTES = 16 << 20
+
+
+@dataclass
+class InputGuard:
+    """What an algorithm's file inputs were like before QGIS opened them."""
+    no_sidecar: list  # real paths that had no NAME.aux.xml
+    contents: dict  # real path -> bytes, for inputs that GDAL may rewrite on closing
+
+
+def guard_inputs(algorithm, parameters):
+    """An :class:`InputGuard` for the algorithm's raster inputs given as file names."""
     from qgis.core import QgsProcessingParameterRasterLayer
 
-    paths = []
+    guard = InputGuard([], {})
     for definition in algorithm.parameterDefinitions():
         value = parameters.get(definition.name())
         if isinstance(definition, QgsProcessingParameterRasterLayer) and isinstance(value, str):
             path = source_path(value)
-            if os.path.isfile(path) and not _has_pam_sidecar(path):
-                paths.append(os.path.realpath(path))
-    return paths
+            if not os.path.isfile(path):
+                continue
+            real = os.path.realpath(path)
+            # The dataset's own files too: a VRT's sources get statistics of their own.
+            dataset = open_gdal(path)
+            files = (gdal_quietly(dataset.GetFileList) or []) if dataset is not None else []
+            dataset = None
+            for name in {real, *(os.path.realpath(f) for f in files if os.path.isfile(f))}:
+                if not _has_pam_sidecar(name) and not name.endswith(".aux.xml"):
+                    guard.no_sidecar.append(name)
+            if real.lower().endswith(_SELF_WRITING_SUFFIXES) and \
+                    os.path.getsize(real) <= _MAX_KEPT_BYTES:
+                with open(real, "rb") as f:
+                    guard.contents[real] = f.read()
+    return guard
 
 
-def close_without_sidecars(paths, context):
-    """Close the input layers the context opened for ``paths`` and remove the NAME.aux.xml
-    GDAL wrote on closing them.
+def release_inputs(guard, context):
+    """Close the input layers the context opened for the guarded paths, remove the
+    NAME.aux.xml GDAL wrote on closing them and put back a VRT that closing rewrote.
 
     qgis_process opens the input layers itself, before any code of ours runs, so GDAL keeps
-    the statistics QGIS computes and writes them beside the input when the layer closes.
-    ``paths`` had no sidecar when the algorithm started, so one found now is that one.
+    the statistics QGIS computes and writes them beside the input (or into a VRT) when the
+    layer closes.  A sidecar found now that was absent at the start is that one.
     """
+    paths = set(guard.no_sidecar) | set(guard.contents)
     if not paths:
         return
     store = context.temporaryLayerStore()
     for layer in list(store.mapLayers().values()):
         if os.path.realpath(source_path(layer)) in paths:
             store.removeMapLayer(layer)  # deletes the layer: GDAL closes the dataset now
-    for path in paths:
+    for path in guard.no_sidecar:
         sidecar = path + ".aux.xml"
         if os.path.isfile(sidecar):
             try:
                 os.remove(sidecar)
             except OSError:
                 pass
+    for path, original in guard.contents.items():
+        try:
+            with open(path, "rb") as f:
+                if f.read() == original:
+                    continue
+            restored = path + ".terrain-sketch-restore"
+            with open(restored, "wb") as f:
+                f.write(original)
+            os.chmod(restored, os.stat(path).st_mode & 0o7777)
+            os.replace(restored, path)  # in one step, as the user had it
+        except OSError:
+            pass
 
 
 def load_raster_layer(algorithm, parameters, name, context):
@@ -188,6 +228,9 @@ class DemInfo:
     unit_description: str
 
 
+_PARAMETER_OF = {"DEM": "INPUT", "rating raster": "RATING"}
+
+
 def read_band(layer, band, what="DEM"):
     """Band ``band`` of a raster layer as float64 and its valid mask (not nodata, finite).
 
@@ -203,15 +246,15 @@ def read_band(layer, band, what="DEM"):
     block = provider.block(band, layer.extent(), width, height)
     if block is None or not block.isValid() or block.width() != width \
             or block.height() != height:
-        raise QgsProcessingException(tr("Could not read band {0} of the {1}.").format(band, what))
+        raise QgsProcessingException(_unreadable(layer, band, what))
     dtype = _NUMPY_TYPES.get(block.dataType())
     if dtype is None:
         raise QgsProcessingException(
-            tr("Band {0} of the {1} does not hold plain numbers ({2}); elevations must be "
+            tr("BAND: band {0} of the {1} does not hold plain numbers ({2}); elevations must be "
                "integers or floating point.").format(band, what, block.dataType()))
     raw = np.frombuffer(bytes(block.data()), dtype=dtype)
     if raw.size != width * height:
-        raise QgsProcessingException(tr("Could not read band {0} of the {1}.").format(band, what))
+        raise QgsProcessingException(_unreadable(layer, band, what))
     raw = raw.reshape(height, width)
     values = raw.astype(np.float64)
     valid = np.isfinite(values)
@@ -230,11 +273,50 @@ def read_band(layer, band, what="DEM"):
     return values, valid
 
 
+def _unreadable(layer, band, what):
+    """The message for a band QGIS cannot read (a damaged or truncated file)."""
+    dataset = open_gdal(source_path(layer))
+    detail = ""
+    if dataset is not None and 1 <= band <= dataset.RasterCount:
+        gdal.ErrorReset()
+        if gdal_quietly(dataset.GetRasterBand(band).Checksum) is None or \
+                gdal.GetLastErrorType() >= gdal.CE_Failure:
+            detail = gdal_error_message()
+    return tr("{0}: could not read band {1} of the {2} '{3}'{4}. The file may be damaged or "
+              "truncated: check it with gdalinfo -checksum, or export it again.").format(
+                  _PARAMETER_OF.get(what, "INPUT"), band, what, source_path(layer),
+                  " (GDAL: {0})".format(detail) if detail else "")
+
+
+# Working memory of rating and sketching, per cell (float64 copies of the DEM, both ratings and
+# their view grids): a DEM needing more than the machine has is refused before it is read.
+BYTES_PER_CELL = 80
+
+
+def _physical_memory():
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_size(layer):
+    cells = layer.width() * layer.height()
+    memory = _physical_memory()
+    if memory and cells * BYTES_PER_CELL > memory:
+        raise QgsProcessingException(tr(
+            "INPUT has {0} x {1} cells, which need about {2:.1f} GB of memory; this machine has "
+            "{3:.1f} GB. Clip the DEM (Raster > Extraction > Clip) or resample it to larger "
+            "cells (gdalwarp -tr) first.").format(
+                layer.width(), layer.height(), cells * BYTES_PER_CELL / 1e9, memory / 1e9))
+
+
 def read_dem(layer, band, feedback, z_factor=1.0):
     """The DEM band, its valid mask and a :class:`DemInfo`; clear errors for unusable DEMs and
     warnings for suspicious ones (parameter names as the algorithms call them)."""
     width, height = layer.width(), layer.height()
     check_grid(layer, band)
+    check_size(layer)
     if max(width, height) < 3:
         raise QgsProcessingException(
             tr("INPUT has only {0} x {1} cells: rating needs a row or a column of at least 3 "
@@ -314,6 +396,9 @@ def _nodata_note(layer, band):
     return ""
 
 
+# Values that mark voids in common DEM products (SRTM, USGS, ESRI, float32 minimum).
+USUAL_VOIDS = (-32768.0, -32767.0, -9999.0, -99999.0, float(np.finfo(np.float32).min))
+
 # Beyond this many metres of relief the values cannot be elevations in metres (Earth's largest
 # relief, the Himalaya from their foothills, is under 9 km).
 MAX_PLAUSIBLE_RELIEF_M = 9000.0
@@ -332,6 +417,15 @@ def warn_about_values(layer, band, dem, valid, feedback):
             "INPUT holds {0} NaN and {1} infinite values: they are treated as nodata.")
             .format(nan, infinite))
     low, high = float(dem[valid].min()), float(dem[valid].max())
+    if nodata is None:
+        for void in USUAL_VOIDS:
+            n = int(np.count_nonzero(dem[valid] == void))
+            if n:
+                feedback.pushWarning(tr(
+                    "INPUT has no nodata value, but {0} cells hold {1:g}, a usual nodata value: "
+                    "they are taken as elevations. If they are voids, set the nodata value "
+                    "(Layer Properties > Transparency, or gdal_edit -a_nodata {1:g}).").format(
+                        n, void))
     if nodata is not None and math.isfinite(nodata) and low < nodata < high:
         n = int(np.count_nonzero(np.isfinite(dem) & ~valid))
         feedback.pushWarning(tr(

@@ -136,7 +136,8 @@ class RateCells(TerrainSketchAlgorithm):
             raise QgsProcessingException(self.tr("Unknown rating metric {0}.").format(metric))
         if not (z_factor > 0 and math.isfinite(z_factor)):
             raise QgsProcessingException(
-                self.tr("The Z factor must be a number greater than 0, not {0}.").format(z_factor))
+                self.tr("Z_FACTOR must be a number greater than 0, not {0} (1 for elevations in "
+                        "metres, 0.3048 for feet).").format(z_factor))
 
         dem, valid, info, row_spacing, col_spacing = prepare_dem(layer, band, z_factor, feedback)
         if feedback.isCanceled():
@@ -179,7 +180,8 @@ class RateCells(TerrainSketchAlgorithm):
         driver = gdal.GetDriverByName(driver_name)
         if driver is None or driver.GetMetadataItem(gdal.DCAP_CREATE) != "YES":
             raise QgsProcessingException(
-                self.tr("Cannot write ratings in the format of '{0}'; use a GeoTIFF (.tif).")
+                self.tr("OUTPUT: cannot write ratings in the format of '{0}'; use a GeoTIFF "
+                        "(.tif).")
                 .format(destination))
         options = []
         if driver_name == "GTiff":

@@ -237,7 +237,8 @@ class Sketch(TerrainSketchAlgorithm):
         z_factor = self.parameterAsDouble(parameters, self.Z_FACTOR, context)
         if not (z_factor > 0 and math.isfinite(z_factor)):
             raise QgsProcessingException(
-                self.tr("Z_FACTOR must be a number greater than 0, not {0}.").format(z_factor))
+                self.tr("Z_FACTOR must be a number greater than 0, not {0} (1 for elevations in "
+                        "metres, 0.3048 for feet).").format(z_factor))
         params = self._sketch_params(parameters, context)
 
         dem, valid, info, row_spacing, col_spacing = raster_input.prepare_dem(

@@ -192,6 +192,32 @@ def _(d):
     return {"INPUT": str(d / "nothing-here.tif")}
 
 
+@case("INPUT empty", error=r"INPUT: no raster given\. Give the path of a DEM|mandatory "
+      r"parameters were not specified\s+INPUT")
+def _(d):
+    return {"INPUT": ""}
+
+
+@case("a truncated GeoTIFF", error=r"INPUT: could not read band 1 of the DEM '.*cut\.tif'.* "
+      r"The file may be damaged or truncated")
+def _(d):
+    whole = write_raster(d / "whole.tif", np.random.default_rng(2).normal(0, 50, (300, 300)))
+    data = Path(whole).read_bytes()
+    os.remove(whole)
+    (d / "cut.tif").write_bytes(data[:len(data) // 2])
+    return {"INPUT": str(d / "cut.tif")}
+
+
+@case("a DEM too large for the memory", error=r"INPUT has 300000 x 300000 cells, which need "
+      r"about \d+\.\d GB of memory; this machine has .* Clip the DEM")
+def _(d):
+    ds = gdal.GetDriverByName("VRT").Create(str(d / "huge.vrt"), 300000, 300000, 1,
+                                            gdal.GDT_Float32)
+    ds.SetGeoTransform((0, 1, 0, 0, 0, -1))
+    ds = None
+    return {"INPUT": str(d / "huge.vrt")}
+
+
 @case("vector layer", error=r"INPUT: '.*points\.gpkg' holds vector data .* not a raster")
 def _(d):
     ds = ogr.GetDriverByName("GPKG").CreateDataSource(str(d / "points.gpkg"))
@@ -241,6 +267,14 @@ def rated_or_sketched_band_2(algorithm, params, outcome):
 @case("multi-band raster: BAND chooses", no_warning=QUIET, check=rated_or_sketched_band_2)
 def _(d):
     return {"INPUT": write_raster(d / "three.tif", MULTI), "BAND": 2}
+
+
+@case("a VRT of two files (GDAL would write statistics into it)", no_warning=QUIET,
+      check=rated_or_sketched_band_2)
+def _(d):
+    parts = [write_raster(d / f"part{i}.tif", MULTI[i]) for i in range(2)]
+    gdal.BuildVRT(str(d / "stack.vrt"), parts, separate=True).FlushCache()
+    return {"INPUT": str(d / "stack.vrt"), "BAND": 2}
 
 
 @case("every cell nodata", error=r"INPUT band 1 holds no valid elevations: every cell is nodata "
@@ -404,6 +438,27 @@ def _(d):
     return {"INPUT": write_raster(d / "dem.tif", terrain(8, 9)), "Z_FACTOR": -1}
 
 
+@case("Z_FACTOR 0", error=r"Z_FACTOR must be a number greater than 0, not 0")
+def _(d):
+    return {"INPUT": write_raster(d / "dem.tif", terrain(8, 9)), "Z_FACTOR": 0}
+
+
+@case("Z_FACTOR not a number", error=r"Z_FACTOR \(.*\) must be a number, not 'abc'")
+def _(d):
+    return {"INPUT": write_raster(d / "dem.tif", terrain(8, 9)), "Z_FACTOR": "abc"}
+
+
+VOIDS = terrain(10, 12, seed=10).astype(np.int16)
+VOIDS[3:5, 4:6] = -32768
+
+
+@case("voids without a nodata value", warning=r"INPUT has no nodata value, but 4 cells hold "
+      r"-32768, a usual nodata value: they are taken as elevations",
+      check=ratings_equal(VOIDS, None, 30.0, 30.0))
+def _(d):
+    return {"INPUT": write_raster(d / "voids.tif", VOIDS, gdal_type=gdal.GDT_Int16)}
+
+
 @case("METRIC out of range", error=r"METRIC \(Rating metric\) must be one of 0 \(Effective area")
 def _(d):
     return {"INPUT": write_raster(d / "dem.tif", terrain(8, 9)), "METRIC": 5}
@@ -473,6 +528,13 @@ def _(d):
 def _(d):
     dem = write_raster(d / "dem.tif", terrain(8, 9))
     return {"INPUT": dem, "OUTPUT": dem}
+
+
+@case("output in a format GDAL cannot create", algorithms=("ratecells",),
+      error=r"OUTPUT: cannot write ratings in the format of '.*ratings\.xyz'; use a GeoTIFF")
+def _(d):
+    return {"INPUT": write_raster(d / "dem.tif", terrain(8, 9)),
+            "OUTPUT": str(d.parent / "out" / "ratings.xyz")}
 
 
 @case("output in a folder that does not exist (created)", no_warning=QUIET)
@@ -648,9 +710,9 @@ def test_bad_input(name, algorithm, runner, request, tmp_path):
 
 def test_the_matrix_covers_issue_7():
     """Every case issue 7 lists is in the matrix, for both algorithms where it applies."""
-    assert len(CASES) >= 35
+    assert len(CASES) >= 47
     by_algorithm = {a: [n for n, c in CASES.items() if a in c.algorithms] for a in ALGORITHMS}
-    assert len(by_algorithm["ratecells"]) >= 28 and len(by_algorithm["sketch"]) >= 35
+    assert len(by_algorithm["ratecells"]) >= 35 and len(by_algorithm["sketch"]) >= 42
 
 
 def test_every_algorithm_gets_the_checks(terrain_sketch_provider):
