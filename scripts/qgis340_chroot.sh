@@ -130,7 +130,7 @@ case "${1:-test}" in
         shift || true
         ensure
         mapfile -t files < <(qgis_test_files)
-        say "QGIS $(enter qgis_process --version 2>/dev/null | grep -m1 -i '^QGIS' || echo '?') in $CHROOT"
+        say "$(enter qgis_process --version 2>/dev/null | grep -m1 -i "^QGIS" || echo "QGIS ?") in $CHROOT"
         enter python3 -m pytest -p no:cacheprovider -o addopts=-ra "${files[@]}" "$@" ;;
     *) echo "usage: $0 ensure|test [pytest args]|shell" >&2; exit 2 ;;
 esac
