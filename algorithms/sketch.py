@@ -7,10 +7,7 @@ everything is computed, so a cancelled run leaves no output behind.
 """
 import math
 
-import numpy as np
 from qgis.core import (
-    QgsCoordinateReferenceSystem,
-    QgsCoordinateTransform,
     QgsFeature,
     QgsFeatureSink,
     QgsField,
@@ -23,12 +20,10 @@ from qgis.core import (
     QgsProcessingException,
     QgsProcessingMultiStepFeedback,
     QgsProcessingOutputNumber,
-    QgsProcessingParameterBand,
     QgsProcessingParameterBoolean,
     QgsProcessingParameterEnum,
     QgsProcessingParameterFeatureSink,
     QgsProcessingParameterNumber,
-    QgsProcessingParameterRasterLayer,
     QgsWkbTypes,
 )
 from qgis.PyQt.QtCore import QCoreApplication, QVariant
@@ -36,11 +31,11 @@ from qgis.PyQt.QtGui import QIcon
 
 from ..core import corecells, rating, sketch, views
 from ..core.errors import Cancelled
+from . import common_parameters as common
 from . import raster_input, styles
+from .common_parameters import TYPE_LABELS  # noqa: F401  (kept importable from here)
 from .rate_cells import ICON_PATH
 
-TYPE_LABELS = ("+parallel (silhouettes)", "+orthogonal (ridges and spurs)",
-               "-orthogonal (valleys)", "-parallel (valleys behind silhouettes)")
 STAT_NAMES = (("TOLERANCE", "tolerance used"), ("N_CORE", "core cells"),
               ("CORE_SHARE", "core cells, % of valid cells"), ("N_STROKES", "p-strokes"),
               ("N_STROKE_CELLS", "cells in p-strokes"))
@@ -145,44 +140,9 @@ class Sketch(QgsProcessingAlgorithm):
             "styled with the thesis's symbolism and tagged by <i>stroke_type</i>.</p>")
 
     def initAlgorithm(self, config=None):  # noqa: N802
-        self.addParameter(QgsProcessingParameterRasterLayer(
-            self.INPUT, self.tr("Elevation model (DEM)")))
-        self.addParameter(QgsProcessingParameterBand(
-            self.BAND, self.tr("Band"), defaultValue=1, parentLayerParameterName=self.INPUT))
-        self.addParameter(QgsProcessingParameterEnum(
-            self.METRIC, self.tr("Rating metric"),
-            options=[self.tr("Effective area (Visvalingam)"),
-                     self.tr("Perpendicular distance (Visvalingam)"),
-                     self.tr("Douglas-Peucker offset")], defaultValue=0))
-        self.addParameter(QgsProcessingParameterNumber(
-            self.Z_FACTOR, self.tr("Z factor (0.3048 for elevations in feet)"),
-            type=QgsProcessingParameterNumber.Type.Double, defaultValue=1.0, minValue=0.0))
-        self.addParameter(QgsProcessingParameterRasterLayer(
-            self.RATING, self.tr("Cell ratings from 'Rate cells' (optional)"), optional=True))
-        self.addParameter(QgsProcessingParameterEnum(
-            self.VIEW, self.tr("View from"),
-            options=[self.tr("South"), self.tr("West"), self.tr("North"), self.tr("East")],
-            defaultValue=0))
-        self.addParameter(QgsProcessingParameterEnum(
-            self.TOLERANCE_MODE, self.tr("Tolerances as"),
-            options=[self.tr("Share of the valid cells (%)"), self.tr("Rating value")],
-            defaultValue=0))
-        extensions = [self.tr("None"), self.tr("Minimal (one cell)"),
-                      self.tr("Full (to the change of curvature)")]
-        for i, key in enumerate(corecells.TYPE_KEYS):
-            label = self.tr(TYPE_LABELS[i])
-            self.addParameter(QgsProcessingParameterBoolean(
-                "DRAW_" + key, self.tr("Draw {0}").format(label), defaultValue=True))
-            self.addParameter(QgsProcessingParameterNumber(
-                "TOL_" + key, self.tr("Tolerance of {0}").format(label),
-                type=QgsProcessingParameterNumber.Type.Double,
-                defaultValue=corecells.THESIS_SHARES[i], minValue=0.0))
-            self.addParameter(QgsProcessingParameterEnum(
-                "EXTEND_LEFT_" + key, self.tr("Extend {0} to the left").format(label),
-                options=extensions, defaultValue=sketch.THESIS_EXTEND_LEFT[i]))
-            self.addParameter(QgsProcessingParameterEnum(
-                "EXTEND_RIGHT_" + key, self.tr("Extend {0} to the right").format(label),
-                options=extensions, defaultValue=sketch.THESIS_EXTEND_RIGHT[i]))
+        # Shared with corecells and the other tools, so names and defaults always agree.
+        common.add_dem_parameters(self)
+        common.add_core_cell_parameters(self)
         self.addParameter(QgsProcessingParameterEnum(
             self.SIMPLIFY_METHOD, self.tr("Simplify strokes with"),
             options=[self.tr("Visvalingam (area)"), self.tr("Douglas-Peucker (distance)")],
@@ -190,12 +150,7 @@ class Sketch(QgsProcessingAlgorithm):
         self.addParameter(QgsProcessingParameterNumber(
             self.SIMPLIFY_TOLERANCE, self.tr("Stroke simplification tolerance (0 = off)"),
             type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0))
-        self.addParameter(QgsProcessingParameterNumber(
-            self.VERTICAL_EXAGGERATION, self.tr("Vertical exaggeration"),
-            type=QgsProcessingParameterNumber.Type.Double, defaultValue=3.0, minValue=0.0))
-        self.addParameter(QgsProcessingParameterNumber(
-            self.PROFILE_SEPARATION, self.tr("Profile separation (map units, 0 = automatic)"),
-            type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0))
+        common.add_layout_parameters(self)
         self.addParameter(QgsProcessingParameterBoolean(
             self.HORIZON, self.tr("Draw the horizon"), defaultValue=True))
         self.addParameter(QgsProcessingParameterFeatureSink(
@@ -309,67 +264,20 @@ class Sketch(QgsProcessingAlgorithm):
     # ------------------------------------------------------------------ helpers
 
     def _sketch_params(self, parameters, context):
-        mode = self.parameterAsEnum(parameters, self.TOLERANCE_MODE, context)
-        draw, tolerances, left, right = [], [], [], []
-        for key in corecells.TYPE_KEYS:
-            draw.append(self.parameterAsBoolean(parameters, "DRAW_" + key, context))
-            tol = self.parameterAsDouble(parameters, "TOL_" + key, context)
-            if not math.isfinite(tol) or tol < 0:
-                raise QgsProcessingException(
-                    self.tr("TOL_{0} must be 0 or more, not {1}.").format(key, tol))
-            if mode == sketch.SHARE and tol > 100:
-                raise QgsProcessingException(self.tr(
-                    "TOL_{0} is a share of the cells in per cent and must be at most 100, not "
-                    "{1}; set TOLERANCE_MODE to 1 to give a rating value.").format(key, tol))
-            tolerances.append(tol)
-            left.append(self.parameterAsEnum(parameters, "EXTEND_LEFT_" + key, context))
-            right.append(self.parameterAsEnum(parameters, "EXTEND_RIGHT_" + key, context))
-        if not any(draw):
-            raise QgsProcessingException(self.tr(
-                "All four stroke types are switched off (DRAW_...): switch at least one on."))
-        for name in (self.VERTICAL_EXAGGERATION, self.PROFILE_SEPARATION,
-                     self.SIMPLIFY_TOLERANCE):
-            value = self.parameterAsDouble(parameters, name, context)
-            if not math.isfinite(value) or value < 0:
-                raise QgsProcessingException(
-                    self.tr("{0} must be 0 or more, not {1}.").format(name, value))
-        return sketch.SketchParams(
-            view=self.parameterAsEnum(parameters, self.VIEW, context),
-            tolerance_mode=mode, draw=tuple(draw), tolerances=tuple(tolerances),
-            extend_left=tuple(left), extend_right=tuple(right),
-            vertical_exaggeration=self.parameterAsDouble(
-                parameters, self.VERTICAL_EXAGGERATION, context),
-            separation=self.parameterAsDouble(parameters, self.PROFILE_SEPARATION, context),
+        choices = common.read_core_cell_choices(self, parameters, context)
+        vertical_exaggeration, separation, simplify_tolerance = common.read_non_negative(
+            self, parameters, context, self.VERTICAL_EXAGGERATION, self.PROFILE_SEPARATION,
+            self.SIMPLIFY_TOLERANCE)
+        return choices.sketch_params(
+            vertical_exaggeration=vertical_exaggeration, separation=separation,
             horizon=self.parameterAsBoolean(parameters, self.HORIZON, context),
             simplify_method=self.parameterAsEnum(parameters, self.SIMPLIFY_METHOD, context),
-            simplify_tolerance=self.parameterAsDouble(
-                parameters, self.SIMPLIFY_TOLERANCE, context))
+            simplify_tolerance=simplify_tolerance)
 
     def _grid(self, layer, dem, valid, z_factor, info, row_spacing, col_spacing, context,
               feedback):
-        """The core's Grid and the layout's CRS: the DEM's own, or a UTM zone if geographic."""
-        z = np.where(valid, dem * z_factor, np.nan)
-        crs = layer.crs()
-        if crs.isValid() and crs.isGeographic():
-            extent = layer.extent()
-            lon, lat = extent.center().x(), extent.center().y()
-            zone = min(max(int((lon + 180.0) // 6.0) + 1, 1), 60)
-            epsg = (32600 if lat >= 0 else 32700) + zone
-            layout_crs = QgsCoordinateReferenceSystem("EPSG:{0}".format(epsg))
-            transform = QgsCoordinateTransform(crs, layout_crs, context.transformContext())
-            corner = transform.transform(QgsPointXY(extent.xMinimum(), extent.yMinimum()))
-            centre_row = min(max(int(dem.shape[0] // 2), 0), dem.shape[0] - 1)
-            cell_width = float(np.atleast_1d(row_spacing)[centre_row])
-            feedback.pushInfo(self.tr(
-                "Geographic DEM: the layout is drawn in {0} (metres), {1:.3f} m between cells "
-                "along rows (at the central latitude) and {2:.3f} m along columns.").format(
-                    layout_crs.authid(), cell_width, col_spacing))
-            return sketch.Grid(z=z, geotransform=info.geotransform, cell_width=cell_width,
-                               cell_height=float(col_spacing), height_scale=1.0,
-                               origin=(corner.x(), corner.y())), layout_crs
-        metres = info.metres_per_unit
-        return sketch.Grid(z=z, geotransform=info.geotransform, cell_width=info.x_res,
-                           cell_height=info.y_res, height_scale=1.0 / metres), crs
+        return common.make_grid(layer, dem, valid, z_factor, info, row_spacing, col_spacing,
+                                context, feedback)
 
     def _report(self, result, params, feedback):
         feedback.pushInfo(self.tr("View from the {0}; profile separation {1:g} map units.")
