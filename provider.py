@@ -5,8 +5,13 @@ from qgis.core import QgsProcessingProvider
 from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QIcon
 
+from .algorithms.compare_methods import CompareMethods
+from .algorithms.core_cells import CoreCells
+from .algorithms.export_layout import ExportLayout
+from .algorithms.profiles import Profiles
 from .algorithms.rate_cells import RateCells
 from .algorithms.sketch import Sketch
+from .algorithms.tolerance_guide import ToleranceGuide
 
 PLUGIN_DIR = os.path.dirname(__file__)
 ICON_PATH = os.path.join(PLUGIN_DIR, "icons", "terrain_sketch.svg")
@@ -47,3 +52,8 @@ class TerrainSketchProvider(QgsProcessingProvider):
     def loadAlgorithms(self):  # noqa: N802 (QGIS's name)
         self.addAlgorithm(RateCells())
         self.addAlgorithm(Sketch())
+        self.addAlgorithm(Profiles())
+        self.addAlgorithm(CoreCells())
+        self.addAlgorithm(ToleranceGuide())
+        self.addAlgorithm(CompareMethods())
+        self.addAlgorithm(ExportLayout())

@@ -1,0 +1,258 @@
+"""terrainsketch:exportlayout -- a sketch layout, print-ready, through a QGIS print layout.
+
+Renders the sketch layout layer (and any other layers the user adds, drawn beneath it) on a
+white page of the chosen size to PNG, SVG and PDF.  The layers keep their own styles; a
+layer with a stroke_type field that comes without a style gets the thesis's symbolism.  SVG
+and PDF are written as vectors, so the strokes stay paths that can be edited and scaled.
+"""
+import os
+import uuid
+
+from osgeo import gdal
+from qgis.core import (
+    QgsFillSymbol,
+    QgsLayoutExporter,
+    QgsLayoutItemMap,
+    QgsLayoutPoint,
+    QgsLayoutSize,
+    QgsPrintLayout,
+    QgsProcessing,
+    QgsProcessingAlgorithm,
+    QgsProcessingException,
+    QgsProcessingParameterFileDestination,
+    QgsProcessingParameterMultipleLayers,
+    QgsProcessingParameterNumber,
+    QgsProcessingParameterVectorLayer,
+    QgsProject,
+    QgsRectangle,
+    QgsUnitTypes,
+    QgsVectorLayer,
+)
+from qgis.PyQt.QtGui import QColor
+
+from . import styles
+from .base import TerrainSketchAlgorithm
+
+if hasattr(QgsUnitTypes, "LayoutMillimeters"):
+    MILLIMETRES = QgsUnitTypes.LayoutMillimeters
+else:  # QGIS 4: Qgis.LayoutUnit
+    from qgis.core import Qgis
+    MILLIMETRES = Qgis.LayoutUnit.Millimeters
+
+
+def fitted_extent(extent, width, height):
+    """``extent`` padded a hair (strokes on its edge are not cut in half) and enlarged about
+    its centre to the width : height shape of the map on the page."""
+    pad = 0.005 * max(extent.width(), extent.height())
+    w, h = extent.width() + 2 * pad, extent.height() + 2 * pad
+    if w / h < width / height:
+        w = h * width / height
+    else:
+        h = w * height / width
+    centre = extent.center()
+    return QgsRectangle(centre.x() - w / 2, centre.y() - h / 2, centre.x() + w / 2,
+                        centre.y() + h / 2)
+
+
+class ExportLayout(TerrainSketchAlgorithm):
+    ICON = "exportlayout.svg"
+    LAYOUT = "LAYOUT"
+    LAYERS = "LAYERS"
+    WIDTH = "WIDTH"
+    HEIGHT = "HEIGHT"
+    MARGIN = "MARGIN"
+    DPI = "DPI"
+    OUTPUT_PNG = "OUTPUT_PNG"
+    OUTPUT_SVG = "OUTPUT_SVG"
+    OUTPUT_PDF = "OUTPUT_PDF"
+
+    def name(self):
+        return "exportlayout"
+
+    def displayName(self):  # noqa: N802
+        return self.tr("Export sketch for print (PNG, SVG, PDF)")
+
+    def tags(self):
+        return self.tr("sketch,print,layout,export,png,svg,pdf,vector,illustration").split(",")
+
+    def flags(self):
+        # Print layouts render on the main thread, as QGIS's own layout exports do.
+        return super().flags() | QgsProcessingAlgorithm.Flag.FlagNoThreading
+
+    def shortHelpString(self):  # noqa: N802
+        return self.tr(
+            "<p>Makes a print-ready picture of a terrain sketch: the <i>Sketch layout</i> "
+            "output of <i>Sketch terrain</i> drawn on a white page through a QGIS print "
+            "layout, and written as PNG (for the screen or a document), SVG (to edit in an "
+            "illustration program: every stroke stays a vector path) and PDF (for print). "
+            "Layers keep their own style; a sketch layer without one gets the thesis's "
+            "symbolism (convex strokes black and solid, valleys grey and dotted, one thin "
+            "width).</p>"
+            "<h3>Parameters</h3>"
+            "<p><b>Sketch layout</b>: the line layer to print, normally the sketch's layout "
+            "output. Its extent sets what the page shows, enlarged to the page's shape.</p>"
+            "<p><b>Other layers</b> (optional): more layers drawn beneath the sketch, e.g. "
+            "the <i>Profile lines</i> baseline or a second sketch, in the sketch layout's "
+            "coordinates.</p>"
+            "<p><b>Page width</b> and <b>Page height</b>, in millimetres (A4 landscape: 297 x "
+            "210), and the white <b>Margin</b> around the drawing, in millimetres. The "
+            "strokes keep their width in millimetres, so a larger page gives a finer "
+            "drawing.</p>"
+            "<p><b>Resolution</b>: dots per inch of the PNG (its size in pixels is the page "
+            "size times the resolution) and of anything the PDF has to rasterise.</p>"
+            "<p><b>PNG file</b>, <b>SVG file</b>, <b>PDF file</b>: where to write each; leave "
+            "one empty to skip it, but give at least one.</p>")
+
+    def initAlgorithm(self, config=None):  # noqa: N802
+        self.addParameter(QgsProcessingParameterVectorLayer(
+            self.LAYOUT, self.tr("Sketch layout"), [QgsProcessing.SourceType.TypeVectorLine]))
+        self.addParameter(QgsProcessingParameterMultipleLayers(
+            self.LAYERS, self.tr("Other layers (drawn beneath the sketch)"),
+            QgsProcessing.SourceType.TypeMapLayer, optional=True))
+        for name, label, default, minimum in (
+                (self.WIDTH, "Page width (mm)", 297.0, 10.0),
+                (self.HEIGHT, "Page height (mm)", 210.0, 10.0),
+                (self.MARGIN, "Margin (mm)", 10.0, 0.0)):
+            self.addParameter(QgsProcessingParameterNumber(
+                name, self.tr(label), type=QgsProcessingParameterNumber.Type.Double,
+                defaultValue=default, minValue=minimum))
+        self.addParameter(QgsProcessingParameterNumber(
+            self.DPI, self.tr("Resolution (dots per inch)"),
+            type=QgsProcessingParameterNumber.Type.Integer, defaultValue=300, minValue=30,
+            maxValue=2400))
+        for name, label, filter_ in (
+                (self.OUTPUT_PNG, "PNG file", "PNG files (*.png)"),
+                (self.OUTPUT_SVG, "SVG file", "SVG files (*.svg)"),
+                (self.OUTPUT_PDF, "PDF file", "PDF files (*.pdf)")):
+            self.addParameter(QgsProcessingParameterFileDestination(
+                name, self.tr(label), self.tr(filter_), optional=True))
+
+    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
+        sketch_layer = self.parameterAsVectorLayer(parameters, self.LAYOUT, context)
+        if sketch_layer is None or not sketch_layer.isValid():
+            raise QgsProcessingException(self.invalidSourceError(parameters, self.LAYOUT))
+        others = [layer for layer in
+                  self.parameterAsLayerList(parameters, self.LAYERS, context) or []
+                  if layer is not None and layer.id() != sketch_layer.id()]
+        width, height, margin = (self.parameterAsDouble(parameters, name, context)
+                                 for name in (self.WIDTH, self.HEIGHT, self.MARGIN))
+        dpi = self.parameterAsInt(parameters, self.DPI, context)
+        if not (width >= 10 and height >= 10):
+            raise QgsProcessingException(self.tr(
+                "WIDTH and HEIGHT must be at least 10 mm, not {0:g} x {1:g}.").format(
+                    width, height))
+        if not (0 <= margin and 2 * margin < min(width, height) - 5):
+            raise QgsProcessingException(self.tr(
+                "MARGIN ({0:g} mm) leaves no room for the drawing on a {1:g} x {2:g} mm page; "
+                "make it smaller.").format(margin, width, height))
+        if not 30 <= dpi <= 2400:
+            raise QgsProcessingException(
+                self.tr("DPI must be between 30 and 2400, not {0}.").format(dpi))
+        targets = {}
+        for name in (self.OUTPUT_PNG, self.OUTPUT_SVG, self.OUTPUT_PDF):
+            path = self.parameterAsFileOutput(parameters, name, context)
+            if path:
+                targets[name] = path
+        if not targets:
+            raise QgsProcessingException(self.tr(
+                "No output asked for: give OUTPUT_PNG, OUTPUT_SVG or OUTPUT_PDF (or several)."))
+        extent = sketch_layer.extent()
+        if extent.isEmpty() or sketch_layer.featureCount() == 0:
+            raise QgsProcessingException(self.tr(
+                "The sketch layout layer has nothing to draw (no features or an empty extent)."))
+
+        project = context.project() or QgsProject.instance()
+        for layer in [sketch_layer] + others:
+            self._ensure_style(layer, project, feedback)
+        layout = self._layout(project, sketch_layer, others, extent, width, height, margin)
+        exporter = QgsLayoutExporter(layout)
+        written = {}
+        try:
+            for name, path in targets.items():
+                self.check_cancelled(feedback)
+                written[name] = self._export(exporter, name, path, dpi)
+                feedback.pushInfo(self.tr("Wrote {0}").format(path))
+        except BaseException:
+            for path in written.values():
+                if os.path.exists(path):
+                    os.remove(path)
+            raise
+        return dict(written)
+
+    # ------------------------------------------------------------------ helpers
+
+    def _ensure_style(self, layer, project, feedback):
+        """Layers from the project keep their style as it is; a layer opened from a file gets
+        its saved style, and a sketch layer without one the thesis's symbolism."""
+        if project is not None and project.mapLayer(layer.id()) is layer:
+            return
+        if not isinstance(layer, QgsVectorLayer):
+            return
+        _, loaded = layer.loadDefaultStyle()
+        if not loaded and styles.stroke_type_field(layer) in layer.fields().names():
+            styles.apply_style(layer)
+            feedback.pushInfo(self.tr("{0}: no saved style, drawn with the thesis's "
+                                      "symbolism.").format(layer.name()))
+
+    def _layout(self, project, sketch_layer, others, extent, width, height, margin):
+        layout = QgsPrintLayout(project)
+        layout.initializeDefaults()
+        page = layout.pageCollection().page(0)
+        page.setPageSize(QgsLayoutSize(width, height, MILLIMETRES))
+        white = QgsFillSymbol.createSimple({"color": "255,255,255,255", "outline_style": "no"})
+        page.setPageStyleSymbol(white)
+        item = QgsLayoutItemMap(layout)
+        item.setFrameEnabled(False)
+        item.setBackgroundEnabled(True)
+        item.setBackgroundColor(QColor(255, 255, 255))
+        layout.addLayoutItem(item)  # first: sizes convert through the layout's units
+        item.attemptMove(QgsLayoutPoint(margin, margin, MILLIMETRES))
+        item.attemptResize(QgsLayoutSize(width - 2 * margin, height - 2 * margin, MILLIMETRES))
+        item.setCrs(sketch_layer.crs())
+        item.setLayers([sketch_layer] + others)  # the first is drawn on top
+        item.setKeepLayerSet(True)
+        # The extent enlarged to the map's shape: setExtent then keeps the map's size.
+        item.setExtent(fitted_extent(extent, width - 2 * margin, height - 2 * margin))
+        return layout
+
+    def _export(self, exporter, name, path, dpi):
+        """Export to a temporary file beside ``path``, then rename it there."""
+        folder = os.path.dirname(os.path.abspath(path))
+        os.makedirs(folder, exist_ok=True)
+        stem, extension = os.path.splitext(os.path.basename(path))
+        temporary = os.path.join(folder, ".{0}.{1}.part{2}".format(
+            stem, uuid.uuid4().hex[:8], extension))
+        try:
+            if name == self.OUTPUT_PNG:
+                settings = QgsLayoutExporter.ImageExportSettings()
+                settings.dpi = dpi
+                settings.generateWorldFile = False
+                # QGIS then tries to georeference the PNG through GDAL, which cannot update
+                # a PNG and says so on stderr; harmless, so keep it quiet.
+                gdal.PushErrorHandler("CPLQuietErrorHandler")
+                try:
+                    result = exporter.exportToImage(temporary, settings)
+                finally:
+                    gdal.PopErrorHandler()
+            elif name == self.OUTPUT_SVG:
+                settings = QgsLayoutExporter.SvgExportSettings()
+                settings.dpi = dpi
+                settings.forceVectorOutput = True
+                settings.exportAsLayers = False
+                result = exporter.exportToSvg(temporary, settings)
+            else:
+                settings = QgsLayoutExporter.PdfExportSettings()
+                settings.dpi = dpi
+                settings.forceVectorOutput = True
+                settings.rasterizeWholeImage = False
+                result = exporter.exportToPdf(temporary, settings)
+            if result != QgsLayoutExporter.ExportResult.Success or not os.path.exists(temporary):
+                raise QgsProcessingException(self.tr(
+                    "Could not write {0}: {1}").format(path, exporter.errorMessage()
+                                                      or self.tr("the export failed")))
+            os.replace(temporary, path)
+        finally:
+            if os.path.exists(temporary):
+                os.remove(temporary)
+        return path
+
