@@ -159,17 +159,22 @@ def help_view():
 
 def help_tolerances():
     return tr(
-        "<p><b>Tolerances as</b>: <i>share of cells</i> (default) sets each type's tolerance so "
-        "that the given per cent of the DEM's valid cells become its core cells, which carries "
-        "over between DEMs; <i>rating value</i> takes the tolerance as a rating (square metres "
-        "for effective area, metres otherwise). <b>Tolerance</b> of each type: raising a "
-        "tolerance (or lowering a share) keeps fewer, stronger features, so fewer strokes; the "
-        "defaults are the thesis's shares (table 4.2).</p>"
+        "<p><b>Tolerances as</b>: <i>share of cells</i> (default) sets each type's tolerance "
+        "so that the given per cent of the DEM's valid cells become its core cells, which "
+        "carries over between DEMs; <i>rating value</i> takes the tolerance as a rating "
+        "(square metres for effective area, metres otherwise).</p>") + help_tolerance_values()
+
+
+def help_tolerance_values():
+    return tr(
+        "<p><b>Tolerance</b> of each type: raising a tolerance (or lowering a share) keeps "
+        "fewer, stronger features, so fewer strokes; the defaults are the thesis's shares "
+        "(table 4.2).</p>"
         "<p><b>Stroke types</b>: <i>+parallel</i>, convex across the line of sight: the "
-        "silhouettes of hills, the most important strokes; <i>+orthogonal</i>, convex along the "
-        "profile: ridges and spurs running towards you; <i>-orthogonal</i>, concave along the "
-        "profile: valleys; <i>-parallel</i>, concave across the line of sight: the ground behind "
-        "a silhouette.</p>")
+        "silhouettes of hills, the most important strokes; <i>+orthogonal</i>, convex along "
+        "the profile: ridges and spurs running towards you; <i>-orthogonal</i>, concave along "
+        "the profile: valleys; <i>-parallel</i>, concave across the line of sight: the ground "
+        "behind a silhouette.</p>")
 
 
 def help_draw():

@@ -96,48 +96,31 @@ class Sketch(QgsProcessingAlgorithm):
                        "hidden lines,landscape,pictorial").split(",")
 
     def shortHelpString(self):  # noqa: N802
-        return self.tr(
+        # The shared parameters are explained once, in common_parameters, for every tool.
+        return (self.tr(
             "<p>Draws a DEM as a terrain sketch: the few pencil strokes a cartographer would "
             "draw to show silhouettes, ridges and valleys (Dowson 1994, after Visvalingam). "
             "Every cell is rated along its row and its column; cells rated beyond a tolerance "
             "become <i>core cells</i> of four stroke types; strings of core cells are extended "
             "along the profiles into <i>p-strokes</i>; the strokes are drawn in a "
-            "vertical-oblique view with hidden lines removed.</p>"
-            "<h3>Parameters</h3>"
-            "<p><b>Elevation model</b>, <b>Band</b>, <b>Rating metric</b>, <b>Z factor</b>: as "
-            "in <i>Rate cells</i> (Z factor 0.3048 for elevations in feet).</p>"
-            "<p><b>Cell ratings</b> (optional): the output of <i>Rate cells</i> for the same "
-            "DEM, so the slow rating runs once for many sketches.</p>"
-            "<p><b>View from</b>: the side the viewer stands on. Profiles across the line of "
-            "sight are drawn: rows from the south or north, columns from the west or east.</p>"
-            "<p><b>Tolerances as</b>: <i>share of cells</i> (default) sets each type's tolerance "
-            "so that the given per cent of the DEM's valid cells become its core cells, which "
-            "carries over between DEMs; <i>rating value</i> takes the tolerance as a rating "
-            "(square metres for effective area, metres otherwise). Raising a tolerance (or "
-            "lowering a share) keeps fewer, stronger features: fewer strokes.</p>"
-            "<p><b>Stroke types</b>: <i>+parallel</i>, convex across the line of sight: the "
-            "silhouettes of hills, the most important strokes; <i>+orthogonal</i>, convex "
-            "along the profile: ridges and spurs running towards you; <i>-orthogonal</i>, "
-            "concave along the profile: valleys; <i>-parallel</i>, concave across the line of "
-            "sight: the ground behind a silhouette. Each can be switched off.</p>"
-            "<p><b>Extension</b> to the viewer's left and right: <i>none</i> draws only the "
-            "core cells; <i>minimal</i> adds one cell, a short tick that suggests light from "
-            "one side; <i>full</i> follows the profile until the curvature changes sign, a "
-            "long flowing line. The defaults are the thesis's (table 4.3): silhouettes full "
-            "both ways, ridges one cell to the right, valleys one cell to the left.</p>"
-            "<p><b>Simplify strokes</b>: a tolerance in layout units (0 = off) to thin the "
-            "strokes' vertices for small drawings.</p>"
-            "<p><b>Vertical exaggeration</b>: multiplies heights in the drawing (thesis: 3). "
-            "<b>Profile separation</b>: the vertical offset between neighbouring profiles in "
-            "the drawing, in map units; 0 takes a fifth of the cell size. With the separation "
-            "equal to the cell size, the view from the south lines up with the DEM as a "
-            "plan-oblique map.</p>"
+            "vertical-oblique view with hidden lines removed. <i>Tolerance guide</i> and "
+            "<i>Core cells as points</i> help to choose the tolerances.</p>"
+            "<h3>Parameters</h3>")
+            + common.help_dem() + common.help_metric() + common.help_rating()
+            + common.help_view() + common.help_tolerances() + common.help_draw()
+            + common.help_extensions() + self.tr(
+            "<p><b>Simplify strokes with</b> Visvalingam (an area) or Douglas-Peucker (a "
+            "distance), and the <b>Stroke simplification tolerance</b> in layout units (0 = "
+            "off): thins the strokes' vertices for small drawings; the strokes keep their "
+            "ends and stay on their profiles.</p>")
+            + common.help_layout() + self.tr(
             "<p><b>Draw the horizon</b>: adds the most distant profile (as far as it is "
             "visible).</p>"
             "<p><b>Strokes on the map</b>: the p-strokes along their rows or columns, 3-D lines "
             "in the DEM's CRS. <b>Sketch layout</b>: the vertical-oblique drawing with hidden "
-            "parts clipped away, in the DEM's CRS (a UTM zone for a geographic DEM). Both are "
-            "styled with the thesis's symbolism and tagged by <i>stroke_type</i>.</p>")
+            "parts clipped away, in the DEM's CRS (a UTM zone for a geographic DEM); "
+            "<i>Export sketch for print</i> makes a PNG, SVG or PDF of it. Both are styled "
+            "with the thesis's symbolism and tagged by <i>stroke_type</i>.</p>"))
 
     def initAlgorithm(self, config=None):  # noqa: N802
         # Shared with corecells and the other tools, so names and defaults always agree.

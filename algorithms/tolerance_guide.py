@@ -214,4 +214,4 @@ class ToleranceGuide(TerrainSketchAlgorithm):
 def _number(value):
     if not math.isfinite(value):
         return ""
-    return "{0:.4g}".format(value) if abs(value) < 1e5 else "{0:.0f}".format(value)
+    return "{0:.6g}".format(value)
