@@ -27,6 +27,8 @@ help:
 	@echo "make demo   - rate a sample DEM headless with qgis_process (outputs in build/demo/)"
 	@echo "make test   - run the tests"
 	@echo "make bench  - run the rating benchmark"
+	@echo "make package - the plugin zip for QGIS's Install from ZIP (in dist/)"
+	@echo "make gallery - remake the README's pictures (docs/gallery/) from the sample DEM"
 	@echo "make clean  - remove build/ and .venv/"
 
 deps:
@@ -68,3 +70,13 @@ bench: $(BENCH_STAMP)
 
 clean:
 	rm -rf build $(VENV) .pytest_cache .hypothesis
+
+# The cartographer's toolkit (issue 4): the plugin zip and the README's gallery.
+.PHONY: package gallery
+DIST_DIR ?= dist
+
+package:
+	$(SYSTEM_PYTHON) scripts/package.py --dist $(DIST_DIR)
+
+gallery: deps
+	bash scripts/gallery.sh
