@@ -1,6 +1,6 @@
 # Terrain Sketch: set-up and run targets for a Debian 12 machine.
 #
-#   make demo    install what is missing, make a sample DEM and rate it with qgis_process
+#   make demo    install what is missing, sketch a sample DEM headless (qgis_process) and render PNGs
 #   make test    install what is missing, run the test suite (pytest, headless)
 #   make bench   run the rating benchmark
 #
@@ -24,7 +24,7 @@ export QT_QPA_PLATFORM ?= offscreen
 all: help
 
 help:
-	@echo "make demo   - rate a sample DEM headless with qgis_process (outputs in build/demo/)"
+	@echo "make demo   - sketch a sample DEM from the south and west headless, with PNGs (build/demo/)"
 	@echo "make test   - run the tests"
 	@echo "make bench  - run the rating benchmark"
 	@echo "make clean  - remove build/ and .venv/"

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# make demo: rate matplotlib's Jacksboro fault sample DEM headless with qgis_process.
+# make demo: sketch matplotlib's Jacksboro fault sample DEM headless with qgis_process, from the
+# south and from the west, and render each layout to a PNG with QGIS's own map renderer.
 # Everything it writes goes under build/demo/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -20,19 +21,69 @@ export QGIS_CUSTOM_CONFIG_PATH="$out/qgis-profile"
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$out/runtime}"
 mkdir -p "$XDG_RUNTIME_DIR" && chmod 700 "$XDG_RUNTIME_DIR"
 
-qgis_process.bin plugins enable terrain_sketch >/dev/null
-echo "Rating every cell (terrainsketch:ratecells, effective area) ..."
-qgis_process.bin run terrainsketch:ratecells \
+# (enabling twice fails with "already enabled": ask only when the profile lacks it)
+if ! qgis_process.bin plugins 2>/dev/null | grep -q '^\* terrain_sketch$'; then
+    qgis_process.bin plugins enable terrain_sketch >/dev/null
+fi
+# run_logged LOG ALGORITHM ARGS...: qgis_process's chatter goes to LOG, shown only on failure.
+run_logged() {
+    local log=$1
+    shift
+    if ! qgis_process.bin run "$@" >"$log" 2>&1; then
+        cat "$log" >&2
+        echo "qgis_process run $1 failed (log: $log)" >&2
+        exit 1
+    fi
+}
+
+echo "Rating every cell once (terrainsketch:ratecells, effective area) ..."
+run_logged "$out/jacksboro_ratings.log" terrainsketch:ratecells \
     --INPUT="$out/jacksboro_fault_dem.tif" --BAND=1 --METRIC=0 --Z_FACTOR=1 \
     --OUTPUT="$out/jacksboro_ratings.tif"
 
 /usr/bin/python3 scripts/preview_ratings.py "$out/jacksboro_ratings.tif" "$out/jacksboro_ratings.png"
 
+# Every parameter of terrainsketch:sketch (QGIS 3.22's qgis_process wants them all), at the
+# algorithm's defaults: the thesis's table 4.2 shares of core cells and table 4.3 extensions,
+# vertical exaggeration 3, automatic profile separation (a fifth of the spacing).
+sketch() {
+    local view=$1 name=$2
+    echo "Sketching from the $name (terrainsketch:sketch, reusing the ratings) ..."
+    run_logged "$out/jacksboro_${name}.log" terrainsketch:sketch \
+        --INPUT="$out/jacksboro_fault_dem.tif" --BAND=1 --METRIC=0 --Z_FACTOR=1 \
+        --RATING="$out/jacksboro_ratings.tif" --VIEW="$view" --TOLERANCE_MODE=0 \
+        --DRAW_POS_PARALLEL=1 --TOL_POS_PARALLEL=2.5 \
+        --EXTEND_LEFT_POS_PARALLEL=2 --EXTEND_RIGHT_POS_PARALLEL=2 \
+        --DRAW_POS_ORTHOGONAL=1 --TOL_POS_ORTHOGONAL=0.9 \
+        --EXTEND_LEFT_POS_ORTHOGONAL=0 --EXTEND_RIGHT_POS_ORTHOGONAL=1 \
+        --DRAW_NEG_ORTHOGONAL=1 --TOL_NEG_ORTHOGONAL=1.0 \
+        --EXTEND_LEFT_NEG_ORTHOGONAL=1 --EXTEND_RIGHT_NEG_ORTHOGONAL=0 \
+        --DRAW_NEG_PARALLEL=1 --TOL_NEG_PARALLEL=1.3 \
+        --EXTEND_LEFT_NEG_PARALLEL=2 --EXTEND_RIGHT_NEG_PARALLEL=2 \
+        --SIMPLIFY_METHOD=0 --SIMPLIFY_TOLERANCE=0 --VERTICAL_EXAGGERATION=3 \
+        --PROFILE_SEPARATION=0 --HORIZON=1 \
+        --OUTPUT_STROKES="$out/jacksboro_${name}_strokes.gpkg" \
+        --OUTPUT_LAYOUT="$out/jacksboro_${name}_layout.gpkg"
+    # the log's summary: the layout's CRS and, per stroke type, tolerance, core cells, strokes
+    # (progress dots share lines with the messages: strip them)
+    grep -E "layout is drawn in|profile separation|p-strokes over" "$out/jacksboro_${name}.log" \
+        | sed -E 's/^[0-9.]*//; s/^/    /'
+    /usr/bin/python3 scripts/render_layout.py "$out/jacksboro_${name}_layout.gpkg" \
+        "$out/jacksboro_${name}.png" 2000 | sed 's/^/    /'
+}
+sketch 0 south
+sketch 1 west
+
 cat <<EOF
 
 Demo outputs, in $out:
-  jacksboro_fault_dem.tif   the sample DEM (EPSG:4326, 3 arc-seconds)
-  jacksboro_ratings.tif     its ratings: band 1 row rating, band 2 column rating (m^2)
-  jacksboro_ratings.png     a picture of both bands: the most convex cells black, the most concave grey
-Open the .tif files in QGIS, or: gdalinfo -stats "$out/jacksboro_ratings.tif"
+  jacksboro_fault_dem.tif            the sample DEM (EPSG:4326, 3 arc-seconds)
+  jacksboro_ratings.tif              its ratings: band 1 row rating, band 2 column rating (m^2)
+  jacksboro_ratings.png              both bands: the most convex cells black, the most concave grey
+  jacksboro_south_strokes.gpkg       the p-strokes seen from the south, on the map (EPSG:4326, z)
+  jacksboro_south_layout.gpkg        the sketch seen from the south, hidden lines removed (UTM)
+  jacksboro_south.png                that layout drawn by QGIS with its saved style
+  jacksboro_west_strokes.gpkg, jacksboro_west_layout.gpkg, jacksboro_west.png   the same from the west
+  jacksboro_*.log                    what qgis_process reported (statistics per stroke type)
+Open the .gpkg files in QGIS: they come styled with the thesis's symbols, by stroke_type.
 EOF
