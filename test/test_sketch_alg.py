@@ -739,7 +739,8 @@ def test_rating_of_another_grid_is_refused(run_sketch, rate, shared_data, bigtuj
 
 
 @pytest.mark.parametrize("with_rating", [False, True])
-def test_cancelled_run_writes_nothing(run_sketch, rate, bigtujunga150, tmp_path, with_rating):
+def test_cancelled_run_writes_nothing(run_sketch, rate, bigtujunga150, tmp_path, monkeypatch,
+                                      with_rating):
     """Cancelled while rating, or (with RATING given) while sketching: no output file."""
     from qgis.core import QgsProcessingException
 
@@ -747,10 +748,13 @@ def test_cancelled_run_writes_nothing(run_sketch, rate, bigtujunga150, tmp_path,
     if with_rating:
         rating = str(tmp_path / "r.tif")
         rate(bigtujunga150, rating)
+    else:
+        # the NumPy kernel reports progress within a small DEM (numba only at its end)
+        monkeypatch.setenv("TERRAIN_SKETCH_KERNEL", "numpy")
     feedback = LogFeedback()
     progress = []
-
-    threshold = 40 if with_rating else 1  # rating is the first third of the progress
+    # rating is the first third of the progress, sketching the second
+    threshold = 40 if with_rating else 1
 
     def cancel_midway(p):
         progress.append(p)
@@ -763,7 +767,8 @@ def test_cancelled_run_writes_nothing(run_sketch, rate, bigtujunga150, tmp_path,
                       RATING=rating)
     with pytest.raises(QgsProcessingException, match="Cancelled"):
         run_sketch(params, feedback)
-    assert progress and max(progress) < 100
+    # stopped inside the step it was cancelled in (rating ends at a third)
+    assert progress and max(progress) < (50 if with_rating else 100 / 3 - 1e-6), progress
     assert os.listdir(tmp_path / "out") == []
 
 
