@@ -141,13 +141,16 @@ def sketch(grid, row_rating, col_rating, params, progress=None):
         result.strokes.extend(_strokes_of_type(
             name, found, grid, view, z_view, drawn_y, t0, t1, params, along, x0))
         report(0.3 + 0.15 * (i + 1))
-    if params.horizon and n_prof:
-        # The most distant profile, one feature per run of valid cells, subject to hiding.
-        line = valid_view[n_prof - 1]
+    has_cells = np.flatnonzero(valid_view.any(axis=1))
+    if params.horizon and has_cells.size:
+        # The most distant profile that has elevations (a nodata collar leaves the grid's
+        # last ones empty), one feature per run of valid cells, subject to hiding.
+        back = int(has_cells[-1])
+        line = valid_view[back]
         run_first = np.flatnonzero(line & ~np.concatenate(([False], line[:-1])))
         run_last = np.flatnonzero(line & ~np.concatenate((line[1:], [False])))
         n_runs = run_first.size
-        horizon = {"profile": np.full(n_runs, n_prof - 1), "first_cell": run_first,
+        horizon = {"profile": np.full(n_runs, back), "first_cell": run_first,
                    "last_cell": run_last, "n_cells": run_last - run_first + 1,
                    "n_core": np.zeros(n_runs, dtype=np.int64), "max_rating": np.zeros(n_runs)}
         result.strokes.extend(_strokes_of_type(

@@ -272,3 +272,17 @@ def test_batched_geometry_equals_stroke_by_stroke():
         assert len(pieces) == len(expected)
         for (i, p), (j, q) in zip(pieces, expected):
             assert i == j and np.array_equal(p, q)
+
+
+def test_horizon_is_the_farthest_profile_with_elevations():
+    """A nodata collar leaves the grid's last rows empty: the horizon is the farthest row
+    that has elevations, from the south row 1 here (row 0, the northern edge, is empty)."""
+    rng = np.random.default_rng(2)
+    z = rng.random((12, 10)) * 50
+    z[0, :] = np.nan
+    z[1, :3] = np.nan
+    result = run(z, 10.0, views.SOUTH, tolerances=(1.0,) * 4, mode=sketch.SHARE)
+    horizon = [s for s in result.strokes if s.stroke_type == sketch.HORIZON]
+    assert [(s.profile, s.first_cell, s.last_cell) for s in horizon] == [(10, 3, 9)]
+    y_row1 = 12 * 10.0 - 1.5 * 10.0  # centre of row 1 on the map
+    assert np.allclose(horizon[0].map_xyz[:, 1], y_row1)
