@@ -92,8 +92,9 @@ def test_every_profile_horizon_equals_the_sketch_horizon(bigtujunga, view):
     result = sketch.sketch(grid, row, col, params)
     horizon = [part for s in result.strokes if s.stroke_type == sketch.HORIZON
                for part in s.layout_parts]
+    last, = {s.profile for s in result.strokes if s.stroke_type == sketch.HORIZON}
     lines, drawing = profiles.profile_lines(grid, view, 1, 2.0, 7.0)
-    last = drawing.y.shape[0] - 1
+    assert last == drawing.y.shape[0] - 1  # no nodata here: the grid's last profile
     mine = [part for line in lines if line.profile == last for part in line.parts]
     assert len(horizon) == len(mine) > 0
     for a, b in zip(horizon, mine):
