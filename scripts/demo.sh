@@ -87,3 +87,12 @@ Demo outputs, in $out:
   jacksboro_*.log                    what qgis_process reported (statistics per stroke type)
 Open the .gpkg files in QGIS: they come styled with the thesis's symbols, by stroke_type.
 EOF
+
+# Print-ready export (terrainsketch:exportlayout): the south sketch on an A4 page as SVG,
+# every stroke a vector path.
+echo "Exporting the south sketch for print (terrainsketch:exportlayout) ..."
+qgis_process.bin run terrainsketch:exportlayout \
+    --LAYOUT="$out/jacksboro_south_layout.gpkg" --WIDTH=297 --HEIGHT=210 --MARGIN=10 \
+    --DPI=300 --OUTPUT_SVG="$out/jacksboro_south.svg" >"$out/jacksboro_export.log" 2>&1 \
+    || { cat "$out/jacksboro_export.log"; exit 1; }
+echo "  jacksboro_south.svg                the south sketch as a print-ready SVG (A4, vector strokes)"
