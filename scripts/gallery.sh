@@ -1,0 +1,86 @@
+#!/usr/bin/env bash
+# make gallery: the README's pictures, made by the plugin itself from the demo's sample DEM
+# (matplotlib's Jacksboro fault DEM): sketches from the south and the west, the profile-line
+# baseline, and the tolerance guide's chart.  Work files go under build/gallery/, the pictures
+# into docs/gallery/.  Every step is a qgis_process call the README shows.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+repo="$(pwd)"
+work="$repo/build/gallery"
+pictures="$repo/docs/gallery"
+mkdir -p "$work/plugins" "$work/qgis-profile" "$pictures"
+ln -sfn "$repo" "$work/plugins/terrain_sketch"
+
+export QT_QPA_PLATFORM=offscreen
+export QGIS_PLUGINPATH="$work/plugins"
+export QGIS_CUSTOM_CONFIG_PATH="$work/qgis-profile"
+export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$work/runtime}"
+mkdir -p "$XDG_RUNTIME_DIR" && chmod 700 "$XDG_RUNTIME_DIR"
+if ! qgis_process.bin plugins 2>/dev/null | grep -q '^\* terrain_sketch$'; then
+    qgis_process.bin plugins enable terrain_sketch >/dev/null
+fi
+
+# run NAME ALGORITHM ARGS...: qgis_process's chatter goes to NAME.log, shown on failure.
+run() {
+    local name=$1
+    shift
+    echo "  $1 -> $name"
+    if ! qgis_process.bin run "$@" >"$work/$name.log" 2>&1; then
+        cat "$work/$name.log" >&2
+        exit 1
+    fi
+}
+
+dem="$work/jacksboro.tif"
+/usr/bin/python3 scripts/make_sample_dem.py "$dem" >/dev/null
+run ratings terrainsketch:ratecells --INPUT="$dem" --BAND=1 --METRIC=0 --Z_FACTOR=1 \
+    --OUTPUT="$work/ratings.tif"
+
+# The sketch with the thesis's defaults (table 4.3 extensions, table 4.2 shares).
+defaults=(--BAND=1 --METRIC=0 --Z_FACTOR=1 --RATING="$work/ratings.tif" --TOLERANCE_MODE=0
+    --DRAW_POS_PARALLEL=1 --TOL_POS_PARALLEL=2.5
+    --EXTEND_LEFT_POS_PARALLEL=2 --EXTEND_RIGHT_POS_PARALLEL=2
+    --DRAW_POS_ORTHOGONAL=1 --TOL_POS_ORTHOGONAL=0.9
+    --EXTEND_LEFT_POS_ORTHOGONAL=0 --EXTEND_RIGHT_POS_ORTHOGONAL=1
+    --DRAW_NEG_ORTHOGONAL=1 --TOL_NEG_ORTHOGONAL=1.0
+    --EXTEND_LEFT_NEG_ORTHOGONAL=1 --EXTEND_RIGHT_NEG_ORTHOGONAL=0
+    --DRAW_NEG_PARALLEL=1 --TOL_NEG_PARALLEL=1.3
+    --EXTEND_LEFT_NEG_PARALLEL=2 --EXTEND_RIGHT_NEG_PARALLEL=2
+    --SIMPLIFY_METHOD=0 --SIMPLIFY_TOLERANCE=0 --VERTICAL_EXAGGERATION=3
+    --PROFILE_SEPARATION=0 --HORIZON=1)
+# A wide page for a wide drawing: 240 x 90 mm at 150 dpi (1417 x 531 pixels).
+page=(--WIDTH=240 --HEIGHT=90 --MARGIN=4 --DPI=150)
+
+run sketch_south terrainsketch:sketch --INPUT="$dem" --VIEW=0 "${defaults[@]}" \
+    --OUTPUT_STROKES="$work/south_strokes.gpkg" --OUTPUT_LAYOUT="$work/south_layout.gpkg"
+run export_south terrainsketch:exportlayout --LAYOUT="$work/south_layout.gpkg" "${page[@]}" \
+    --OUTPUT_PNG="$pictures/sketch_south.png"
+
+run sketch_west terrainsketch:sketch --INPUT="$dem" --VIEW=1 "${defaults[@]}" \
+    --OUTPUT_STROKES="$work/west_strokes.gpkg" --OUTPUT_LAYOUT="$work/west_layout.gpkg"
+run export_west terrainsketch:exportlayout --LAYOUT="$work/west_layout.gpkg" "${page[@]}" \
+    --OUTPUT_PNG="$pictures/sketch_west.png"
+
+# The baseline: every 4th profile from the south, the sketch's layout and hidden lines.
+run profiles_south terrainsketch:profiles --INPUT="$dem" --BAND=1 --Z_FACTOR=1 --VIEW=0 \
+    --EVERY_NTH=4 --VERTICAL_EXAGGERATION=3 --PROFILE_SEPARATION=0 \
+    --OUTPUT="$work/south_profiles.gpkg"
+run export_profiles terrainsketch:exportlayout --LAYOUT="$work/south_profiles.gpkg" \
+    "${page[@]}" --OUTPUT_PNG="$pictures/profiles_south.png"
+
+# The tolerance guide (its HTML chart and its table), and a picture of that page.
+run guide terrainsketch:toleranceguide --INPUT="$dem" --BAND=1 --METRIC=0 --Z_FACTOR=1 \
+    --RATING="$work/ratings.tif" --VIEW=0 --SHARES="0.5,0.9,1,1.3,2.5,5" \
+    --OUTPUT_HTML="$work/tolerance_guide.html" --OUTPUT_TABLE="$work/tolerance_guide.csv"
+/usr/bin/python3 scripts/html_picture.py "$work/tolerance_guide.html" \
+    "$pictures/tolerance_guide.png" 1000
+
+# The drawings are black and grey on white: 8-bit grey PNGs keep them under 300 KB for git.
+/usr/bin/python3 - "$pictures"/sketch_south.png "$pictures"/sketch_west.png \
+    "$pictures"/profiles_south.png <<'PY'
+import sys
+from qgis.PyQt.QtGui import QImage
+for path in sys.argv[1:]:
+    assert QImage(path).convertToFormat(QImage.Format.Format_Grayscale8).save(path), path
+PY
+ls -l "$pictures"
