@@ -13,6 +13,7 @@ from qgis.core import (
     Qgis,
     QgsCoordinateReferenceSystem,
     QgsProcessingException,
+    QgsRectangle,
     QgsUnitTypes,
 )
 from qgis.PyQt.QtCore import QCoreApplication
@@ -58,19 +59,29 @@ class DemInfo:
     unit_description: str
 
 
-def read_band(layer, band, what="DEM"):
-    """Band ``band`` of a raster layer as float64 and its valid mask (not nodata, finite).
-
-    The provider's block applies the layer's nodata settings: the source nodata value (unless
-    the user switched it off) and any user-defined nodata ranges.
-    """
+def check_band(layer, band, what="DEM"):
     if not 1 <= band <= layer.bandCount():
         raise QgsProcessingException(
             tr("Band {0} does not exist: the {1} has {2} band(s). Set BAND to a band from 1 to "
                "{2}.").format(band, what, layer.bandCount()))
+
+
+def read_band(layer, band, what="DEM", window=None):
+    """Band ``band`` of a raster layer as float64 and its valid mask (not nodata, finite).
+
+    window: (row0, col0, n_rows, n_cols), in cells from the north-west corner, to read only
+    that part of the grid (None: the whole band).
+    The provider's block applies the layer's nodata settings: the source nodata value (unless
+    the user switched it off) and any user-defined nodata ranges.
+    """
+    check_band(layer, band, what)
     provider = layer.dataProvider()
-    width, height = layer.width(), layer.height()
-    block = provider.block(band, layer.extent(), width, height)
+    if window is None:
+        width, height = layer.width(), layer.height()
+        request = layer.extent()
+    else:
+        request, height, width = _window_extent(layer, window)
+    block = provider.block(band, request, width, height)
     if block is None or not block.isValid() or block.width() != width \
             or block.height() != height:
         raise QgsProcessingException(tr("Could not read band {0} of the {1}.").format(band, what))
@@ -100,18 +111,58 @@ def read_band(layer, band, what="DEM"):
     return values, valid
 
 
+def _window_extent(layer, window):
+    """(map extent, n_rows, n_cols) of a window of whole cells of the layer's grid."""
+    row0, col0, n_rows, n_cols = (int(v) for v in window)
+    width, height = layer.width(), layer.height()
+    if not (0 <= row0 and 0 <= col0 and n_rows > 0 and n_cols > 0
+            and row0 + n_rows <= height and col0 + n_cols <= width):
+        raise ValueError("window {0} lies outside the {1} x {2} grid".format(
+            window, height, width))
+    extent = layer.extent()
+    x_res, y_res = extent.width() / width, extent.height() / height
+
+    def x_at(col):  # the grid's own edges exactly, so that edge strips are whole cells
+        return extent.xMaximum() if col == width else extent.xMinimum() + col * x_res
+
+    def y_at(row):
+        return extent.yMinimum() if row == height else extent.yMaximum() - row * y_res
+
+    rectangle = QgsRectangle(x_at(col0), y_at(row0 + n_rows), x_at(col0 + n_cols), y_at(row0))
+    return rectangle, n_rows, n_cols
+
+
 def read_dem(layer, band, feedback):
     """The DEM band, its valid mask and a :class:`DemInfo`; clear errors for unusable DEMs."""
+    check_dem_size(layer)
+    dem, valid = read_band(layer, band)
+    n_valid = int(valid.sum())
+    if n_valid == 0:
+        raise no_valid_elevations(band)
+    info = dem_grid(layer, feedback)
+    feedback.pushInfo(tr("DEM: {0} columns x {1} rows, cell {2:g} x {3:g} map units, band {4}; "
+                         "{5} of {6} cells hold elevations.").format(
+                             info.width, info.height, info.x_res, info.y_res, band, n_valid,
+                             dem.size))
+    return dem, valid, info
+
+
+def check_dem_size(layer):
     width, height = layer.width(), layer.height()
     if max(width, height) < 3:
         raise QgsProcessingException(
             tr("The DEM has only {0} x {1} cells: rating needs rows or columns of at least 3 "
                "cells.").format(width, height))
-    dem, valid = read_band(layer, band)
-    n_valid = int(valid.sum())
-    if n_valid == 0:
-        raise QgsProcessingException(
-            tr("Band {0} of the DEM holds no valid elevations (all nodata).").format(band))
+
+
+def no_valid_elevations(band):
+    return QgsProcessingException(
+        tr("Band {0} of the DEM holds no valid elevations (all nodata).").format(band))
+
+
+def dem_grid(layer, feedback):
+    """The :class:`DemInfo` of a DEM layer, from its extent and CRS (no cell is read)."""
+    width, height = layer.width(), layer.height()
     extent = layer.extent()
     x_res = extent.width() / width
     y_res = extent.height() / height
@@ -122,10 +173,7 @@ def read_dem(layer, band, feedback):
         if not layer.crs().isGeographic():
             feedback.pushWarning(tr(
                 "The DEM has no CRS or its units are unknown: taking map units as metres."))
-    feedback.pushInfo(tr("DEM: {0} columns x {1} rows, cell {2:g} x {3:g} map units, band {4}; "
-                         "{5} of {6} cells hold elevations.").format(
-                             width, height, x_res, y_res, band, n_valid, dem.size))
-    return dem, valid, DemInfo(width, height, x_res, y_res, geotransform, metres, how)
+    return DemInfo(width, height, x_res, y_res, geotransform, metres, how)
 
 
 def spacing_in_metres(layer, info, feedback):
