@@ -6,6 +6,7 @@ column rating (profiles north to south); NaN (the bands' nodata value) where the
 """
 import math
 import os
+import traceback
 import uuid
 
 import numpy as np
@@ -27,7 +28,8 @@ from qgis.PyQt.QtGui import QIcon
 
 from ..core import rating
 from ..core.errors import Cancelled
-from .raster_input import METRIC_KEYS, rating_kernel, read_dem, spacing_in_metres
+from . import raster_input
+from .raster_input import METRIC_KEYS
 
 ICON_PATH = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons", "terrain_sketch.svg")
 
@@ -36,6 +38,11 @@ METRIC_UNITS = ("m2", "m", "m")
 
 BAND_DESCRIPTIONS = ("Row rating (profiles west to east)",
                      "Column rating (profiles north to south)")
+
+# Cells of the DEM read and rated at a time (a strip of whole rows or whole columns): the
+# memory ratecells needs beyond QGIS's own is a strip's, whatever the DEM's size, about 220
+# bytes a cell with the NumPy kernel and 65 with numba (measured; README "Memory and speed").
+STRIP_CELLS = 1_000_000
 
 
 class RateCells(QgsProcessingAlgorithm):
@@ -137,43 +144,106 @@ class RateCells(QgsProcessingAlgorithm):
             raise QgsProcessingException(
                 self.tr("The Z factor must be a number greater than 0, not {0}.").format(z_factor))
 
-        dem, valid, info = read_dem(layer, band, feedback)
-        if feedback.isCanceled():
-            raise QgsProcessingException(self.tr("Cancelled"))
-        feedback.setProgress(5)
-
-        row_spacing, col_spacing = spacing_in_metres(layer, info, feedback)
+        raster_input.check_dem_size(layer)
+        raster_input.check_band(layer, band)
+        info = raster_input.dem_grid(layer, feedback)
+        feedback.pushInfo(self.tr("DEM: {0} columns x {1} rows, cell {2:g} x {3:g} map units, "
+                                  "band {4}.").format(info.width, info.height, info.x_res,
+                                                      info.y_res, band))
+        row_spacing, col_spacing = raster_input.spacing_in_metres(layer, info, feedback)
         feedback.pushInfo(self.tr("Metric: {0}; z factor {1:g}.")
                           .format(METRIC_KEYS[metric], z_factor))
+        kernel = raster_input.rating_kernel(feedback)
 
-        def progress(fraction):
-            try:
-                fraction = min(max(float(fraction), 0.0), 1.0)
-            except (TypeError, ValueError):
-                fraction = 0.0
-            feedback.setProgress(5.0 + 90.0 * fraction)
-            return not feedback.isCanceled()
-
-        kernel = rating_kernel(feedback)
+        driver, temporary = self._create_target(destination)
         try:
-            row_rating, col_rating = rating.rate_dem(
-                dem, valid, metric, row_spacing, col_spacing, z_factor, progress, kernel=kernel)
-        except Cancelled:
-            raise QgsProcessingException(self.tr("Cancelled")) from None
-        if feedback.isCanceled():
-            raise QgsProcessingException(self.tr("Cancelled"))
-        feedback.setProgress(95)
-
-        self._write(destination, layer, info, row_rating, col_rating, valid, metric, z_factor,
-                    band, feedback)
+            dataset = self._create(driver, temporary, layer, info, metric, z_factor, band)
+            n_valid = self._rate_rows(layer, band, dataset, row_spacing, metric, z_factor,
+                                      kernel, feedback)
+            if n_valid == 0:
+                raise raster_input.no_valid_elevations(band)
+            feedback.pushInfo(self.tr("{0} of {1} cells hold elevations.")
+                              .format(n_valid, info.width * info.height))
+            self._rate_columns(layer, band, dataset, col_spacing, metric, z_factor, kernel,
+                               feedback)
+            dataset.FlushCache()
+            dataset = None
+            if feedback.isCanceled():
+                raise Cancelled()
+            if os.path.exists(destination):
+                _delete_dataset(driver, destination)
+            if driver.Rename(destination, temporary) != 0:
+                os.replace(temporary, destination)
+        except BaseException as error:
+            # Close the raster before deleting it: the finished frames in the traceback still
+            # hold it (and its bands).
+            dataset = None
+            traceback.clear_frames(error.__traceback__)
+            _delete_dataset(driver, temporary)
+            if isinstance(error, Cancelled):
+                raise QgsProcessingException(self.tr("Cancelled")) from None
+            raise
+        feedback.pushInfo(self.tr("Wrote {0}").format(destination))
         feedback.setProgress(100)
         return {self.OUTPUT: destination}
 
+    # ------------------------------------------------------------------ rating in strips
+    #
+    # Rows are rated from strips of whole rows, then columns from strips of whole columns, so
+    # that only one strip of the DEM and of its ratings is in memory at a time.  Ratings along
+    # one profile do not depend on any other profile, so the result is the same as rating the
+    # whole DEM at once.
+
+    def _rate_rows(self, layer, band, dataset, row_spacing, metric, z_factor, kernel, feedback):
+        """Rate the rows into band 1, 0-50 % of the progress; the number of valid cells."""
+        height, width = dataset.RasterYSize, dataset.RasterXSize
+        out_band = dataset.GetRasterBand(1)
+        row_spacing = np.broadcast_to(np.asarray(row_spacing, dtype=np.float64), (height,))
+        n_valid = 0
+        for r0, n in _strips(height, width, out_band.GetBlockSize()[1]):
+            if feedback.isCanceled():
+                raise Cancelled()
+            dem, valid = raster_input.read_band(layer, band, window=(r0, 0, n, width))
+            n_valid += int(np.count_nonzero(valid))
+            rated = rating.rate_profiles(
+                dem, valid, metric, spacing=row_spacing[r0:r0 + n], z_factor=z_factor,
+                progress=_progress(feedback, 0.0, r0, n, height), kernel=kernel)
+            del dem
+            rated[~valid] = np.nan
+            self._write_strip(out_band, rated, 0, r0, dataset)
+        return n_valid
+
+    def _rate_columns(self, layer, band, dataset, col_spacing, metric, z_factor, kernel,
+                      feedback):
+        """Rate the columns into band 2, 50-100 % of the progress."""
+        height, width = dataset.RasterYSize, dataset.RasterXSize
+        out_band = dataset.GetRasterBand(2)
+        for c0, n in _strips(width, height, out_band.GetBlockSize()[0]):
+            if feedback.isCanceled():
+                raise Cancelled()
+            dem, valid = raster_input.read_band(layer, band, window=(0, c0, height, n))
+            rated = rating.rate_profiles(
+                dem.T, valid.T, metric, spacing=col_spacing, z_factor=z_factor,
+                progress=_progress(feedback, 0.5, c0, n, width), kernel=kernel)
+            del dem
+            rated = np.ascontiguousarray(rated.T)
+            rated[~valid] = np.nan
+            self._write_strip(out_band, rated, c0, 0, dataset)
+
+    def _write_strip(self, out_band, values, xoff, yoff, dataset):
+        if out_band.WriteArray(values, xoff=xoff, yoff=yoff) != 0:
+            raise QgsProcessingException(
+                self.tr("Could not write '{0}': {1}")
+                .format(dataset.GetDescription(), gdal.GetLastErrorMsg()))
+        # Write the strip out now rather than let GDAL's block cache (a share of the machine's
+        # RAM) fill with ratings; strips end on block boundaries where they can (in a GeoTIFF
+        # up to 62,500 cells a side, see _tile_size), so that each block is written once.
+        dataset.FlushCache()
+
     # ------------------------------------------------------------------ writing
 
-    def _write(self, destination, layer, info, row_rating, col_rating, valid, metric, z_factor,
-               band, feedback):
-        """Write both bands to a temporary file beside ``destination``, then rename it there."""
+    def _create_target(self, destination):
+        """(driver, temporary path beside ``destination``) for the output's format."""
         extension = os.path.splitext(destination)[1].lstrip(".").lower()
         driver_name = QgsRasterFileWriter.driverForExtension(extension) or "GTiff"
         driver = gdal.GetDriverByName(driver_name)
@@ -181,59 +251,74 @@ class RateCells(QgsProcessingAlgorithm):
             raise QgsProcessingException(
                 self.tr("Cannot write ratings in the format of '{0}'; use a GeoTIFF (.tif).")
                 .format(destination))
-        options = []
-        if driver_name == "GTiff":
-            options = ["COMPRESS=DEFLATE", "PREDICTOR=3", "TILED=YES", "BIGTIFF=IF_SAFER"]
-
         folder = os.path.dirname(os.path.abspath(destination))
         os.makedirs(folder, exist_ok=True)
         stem, ext = os.path.splitext(os.path.basename(destination))
         temporary = os.path.join(folder, ".{0}.{1}.part{2}".format(stem, uuid.uuid4().hex[:8], ext))
+        return driver, temporary
 
-        height, width = valid.shape
-        geotransform = info.geotransform
+    def _create(self, driver, temporary, layer, info, metric, z_factor, band):
+        """The empty two-band Float64 ratings raster, georeferenced and described."""
+        options = []
+        if driver.ShortName == "GTiff":
+            tile = _tile_size(info.width, info.height)
+            # One band per tile (not GDAL's default pixel interleaving), so that a tile of row
+            # ratings is final when the row pass writes it.
+            options = ["COMPRESS=DEFLATE", "PREDICTOR=3", "TILED=YES", "INTERLEAVE=BAND",
+                       "BLOCKXSIZE={0}".format(tile), "BLOCKYSIZE={0}".format(tile),
+                       "BIGTIFF=IF_SAFER"]
+        dataset = driver.Create(temporary, info.width, info.height, 2, gdal.GDT_Float64, options)
+        if dataset is None:
+            raise QgsProcessingException(
+                self.tr("Could not create '{0}': {1}").format(temporary, gdal.GetLastErrorMsg()))
+        dataset.SetGeoTransform(info.geotransform)
+        crs = layer.crs()
+        if crs.isValid():
+            dataset.SetProjection(crs.toWkt(
+                QgsCoordinateReferenceSystem.WktVariant.WKT_PREFERRED_GDAL))
+        dataset.SetMetadata({
+            "TERRAIN_SKETCH_ALGORITHM": "terrainsketch:ratecells",
+            "TERRAIN_SKETCH_METRIC": METRIC_KEYS[metric],
+            "TERRAIN_SKETCH_Z_FACTOR": repr(float(z_factor)),
+            "TERRAIN_SKETCH_SOURCE_BAND": str(band),
+        })
+        for index, description in enumerate(BAND_DESCRIPTIONS, start=1):
+            out_band = dataset.GetRasterBand(index)
+            out_band.SetDescription(description)
+            out_band.SetNoDataValue(float("nan"))
+            out_band.SetUnitType(METRIC_UNITS[metric])
+        return dataset
+
+
+def _tile_size(width, height):
+    """The largest GeoTIFF tile side (256 down to 16) whose strips stay within STRIP_CELLS."""
+    for tile in (256, 128, 64, 32):
+        if tile * max(width, height) <= STRIP_CELLS:
+            return tile
+    return 16
+
+
+def _strips(length, across, block):
+    """(first, count) of strips of whole profiles of ``across`` cells each: at most STRIP_CELLS
+    cells (or one profile), and a whole number of ``block`` profiles when that fits, so that
+    every block of the output is written once."""
+    per_strip = max(1, STRIP_CELLS // max(across, 1))
+    if per_strip >= block:
+        per_strip -= per_strip % block
+    for first in range(0, length, per_strip):
+        yield first, min(per_strip, length - first)
+
+
+def _progress(feedback, base, first, count, total):
+    """A core progress callback mapping a strip's fraction into its half of the progress."""
+    def progress(fraction):
         try:
-            dataset = driver.Create(temporary, width, height, 2, gdal.GDT_Float64, options)
-            if dataset is None:
-                raise QgsProcessingException(
-                    self.tr("Could not create '{0}': {1}").format(temporary, gdal.GetLastErrorMsg()))
-            dataset.SetGeoTransform(geotransform)
-            crs = layer.crs()
-            if crs.isValid():
-                dataset.SetProjection(crs.toWkt(
-                    QgsCoordinateReferenceSystem.WktVariant.WKT_PREFERRED_GDAL))
-            dataset.SetMetadata({
-                "TERRAIN_SKETCH_ALGORITHM": "terrainsketch:ratecells",
-                "TERRAIN_SKETCH_METRIC": METRIC_KEYS[metric],
-                "TERRAIN_SKETCH_Z_FACTOR": repr(float(z_factor)),
-                "TERRAIN_SKETCH_SOURCE_BAND": str(band),
-            })
-            for index, values in enumerate((row_rating, col_rating), start=1):
-                values = np.array(values, dtype=np.float64, copy=True)
-                values[~valid] = np.nan
-                out_band = dataset.GetRasterBand(index)
-                out_band.SetDescription(BAND_DESCRIPTIONS[index - 1])
-                out_band.SetNoDataValue(float("nan"))
-                out_band.SetUnitType(METRIC_UNITS[metric])
-                if out_band.WriteArray(values) != 0:
-                    raise QgsProcessingException(
-                        self.tr("Could not write '{0}': {1}")
-                        .format(temporary, gdal.GetLastErrorMsg()))
-                if feedback.isCanceled():
-                    raise QgsProcessingException(self.tr("Cancelled"))
-            dataset.FlushCache()
-            dataset = None
-            if feedback.isCanceled():
-                raise QgsProcessingException(self.tr("Cancelled"))
-            if os.path.exists(destination):
-                _delete_dataset(driver, destination)
-            if driver.Rename(destination, temporary) != 0:
-                os.replace(temporary, destination)
-        except BaseException:
-            dataset = None
-            _delete_dataset(driver, temporary)
-            raise
-        feedback.pushInfo(self.tr("Wrote {0}").format(destination))
+            fraction = min(max(float(fraction), 0.0), 1.0)
+        except (TypeError, ValueError):
+            fraction = 0.0
+        feedback.setProgress(100.0 * (base + 0.5 * (first + fraction * count) / total))
+        return not feedback.isCanceled()
+    return progress
 
 
 def _delete_dataset(driver, path):

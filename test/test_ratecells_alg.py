@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from osgeo import gdal, osr
 
+import terrain_sketch.algorithms.rate_cells as rate_cells
 import terrain_sketch.core.rating as rating
 from terrain_sketch.core.errors import Cancelled
 
@@ -174,21 +175,30 @@ def test_existing_output_is_replaced(run_alg, write_dem, tmp_path):
 
 @pytest.fixture()
 def spy(monkeypatch):
-    """Replace rate_dem by a recorder that returns recognisable arrays (no rating done)."""
+    """Replace rate_profiles by a recorder that rates nothing: it returns the elevations times
+    each profile's spacing, so the written bands show which spacing every row and column got
+    and where each strip landed."""
     calls = []
 
-    def fake_rate_dem(dem, valid=None, metric=0, row_spacing=1.0, col_spacing=1.0,
-                      z_factor=1.0, progress=None):
-        calls.append(dict(dem=np.array(dem), valid=np.array(valid), metric=metric,
-                          row_spacing=np.array(row_spacing, dtype=float),
-                          col_spacing=float(col_spacing), z_factor=z_factor))
+    def fake_rate_profiles(z, valid=None, metric=0, spacing=1.0, z_factor=1.0, progress=None,
+                           chunk_cells=None, kernel=None):
+        z = np.array(z, dtype=float)
+        spacing = np.array(spacing, dtype=float)
+        calls.append(dict(z=z, valid=np.array(valid), metric=metric, spacing=spacing,
+                          z_factor=z_factor, kernel=kernel))
         if progress is not None and progress(0.5) is False:
             raise Cancelled()
-        r = np.where(valid, 1.0, np.nan)
-        return r, 2 * r
+        per_row = np.broadcast_to(spacing.reshape(-1), (z.shape[0],))
+        return np.where(valid, z * per_row[:, None], np.nan)
 
-    monkeypatch.setattr(rating, "rate_dem", fake_rate_dem)
+    monkeypatch.setattr(rating, "rate_profiles", fake_rate_profiles)
     return calls
+
+
+def split_calls(calls, width):
+    """(row calls, column calls): the row pass comes first; its profiles are ``width`` long."""
+    n_rows = next((i for i, c in enumerate(calls) if c["z"].shape[1] != width), len(calls))
+    return calls[:n_rows], calls[n_rows:]
 
 
 @pytest.mark.parametrize("epsg, metres_per_unit", [
@@ -201,36 +211,56 @@ def test_projected_spacing(run_alg, write_dem, tmp_path, spy, epsg, metres_per_u
     dem = write_dem(tmp_path / "dem.tif", z, (2000, 100, 0, 9000, 0, -50), epsg)
     out = tmp_path / "r.tif"
     run_alg(dem, out, metric=2, z_factor=0.5)
-    (call,) = spy
-    np.testing.assert_allclose(call["row_spacing"], 100 * metres_per_unit, rtol=1e-12)
-    np.testing.assert_allclose(call["col_spacing"], 50 * metres_per_unit, rtol=1e-12)
-    assert call["metric"] == 2 and call["z_factor"] == 0.5
-    np.testing.assert_array_equal(call["dem"], z.astype(np.float64))
-    assert call["valid"].all()
+    (row_call,), (col_call,) = split_calls(spy, 8)  # a small DEM: one strip each way
+    np.testing.assert_allclose(row_call["spacing"], 100 * metres_per_unit, rtol=1e-12)
+    np.testing.assert_allclose(col_call["spacing"], 50 * metres_per_unit, rtol=1e-12)
+    for call in (row_call, col_call):
+        assert call["metric"] == 2 and call["z_factor"] == 0.5
+        assert call["valid"].all()
+    np.testing.assert_array_equal(row_call["z"], z.astype(np.float64))
+    np.testing.assert_array_equal(col_call["z"], z.T.astype(np.float64))
     row, col, gt, wkt, _ = read_ratings(out)
-    assert np.all(row == 1) and np.all(col == 2)  # band 1 rows, band 2 columns
+    # band 1 the rows (east-west spacing), band 2 the columns (north-south spacing)
+    z = z.astype(np.float64)
+    np.testing.assert_allclose(row, z * 100 * metres_per_unit, rtol=1e-12)
+    np.testing.assert_allclose(col, z * 50 * metres_per_unit, rtol=1e-12)
     assert gt == (2000, 100, 0, 9000, 0, -50)
 
 
 def test_no_crs_takes_map_units_as_metres(run_alg, write_dem, tmp_path, spy):
     dem = write_dem(tmp_path / "dem.tif", terrain(5, 5), (0, 10, 0, 100, 0, -10), None)
     run_alg(dem, tmp_path / "r.tif")
-    assert float(spy[0]["row_spacing"]) == 10 and spy[0]["col_spacing"] == 10
+    assert len(spy) == 2
+    assert np.all(spy[0]["spacing"] == 10) and np.all(spy[1]["spacing"] == 10)
 
 
-def test_geographic_spacing_per_row(run_alg, write_dem, tmp_path, spy):
+def test_geographic_spacing_per_row(run_alg, write_dem, tmp_path, spy, monkeypatch):
+    """Per-row spacing, also when the rows come in several strips (each strip gets its rows'
+    spacings) and the columns in several strips."""
+    monkeypatch.setattr(rate_cells, "STRIP_CELLS", 250)  # 8 rows or 6 columns a strip
     z = terrain(40, 30)
     gt = (-72.0, 3 / 3600, 0, 45.0, 0, -3 / 3600)
     dem = write_dem(tmp_path / "dem.tif", z, gt, 4326)
     run_alg(dem, tmp_path / "r.tif")
-    (call,) = spy
+    row_calls, col_calls = split_calls(spy, 30)
+    assert len(row_calls) == 5 and len(col_calls) == 5
     want_rows, want_col = expected_geographic_spacing(gt, 40)
-    assert call["row_spacing"].shape == (40,)
-    np.testing.assert_allclose(call["row_spacing"], want_rows, rtol=1e-12)
-    np.testing.assert_allclose(call["col_spacing"], want_col, rtol=1e-12)
+    # the strips, in order, are the DEM's rows and their spacings
+    np.testing.assert_array_equal(np.concatenate([c["z"] for c in row_calls]), z)
+    for c in row_calls:
+        assert c["spacing"].shape == (c["z"].shape[0],)
+    spacing = np.concatenate([c["spacing"] for c in row_calls])
+    np.testing.assert_allclose(spacing, want_rows, rtol=1e-12)
+    np.testing.assert_array_equal(np.concatenate([c["z"] for c in col_calls]), z.T)
+    for c in col_calls:
+        np.testing.assert_allclose(c["spacing"], want_col, rtol=1e-12)
     # northern rows are narrower; at 45 deg 3" of longitude is about 65.6 m, of latitude 92.6 m
-    assert np.all(np.diff(call["row_spacing"]) > 0)
-    assert 65.4 < call["row_spacing"][0] < 65.8 and 92.4 < call["col_spacing"] < 92.8
+    assert np.all(np.diff(spacing) > 0)
+    assert 65.4 < spacing[0] < 65.8 and 92.4 < float(col_calls[0]["spacing"]) < 92.8
+    row, col = read_ratings(tmp_path / "r.tif")[:2]
+    z = z.astype(np.float64)
+    np.testing.assert_allclose(row, z * want_rows[:, None], rtol=1e-12)
+    np.testing.assert_allclose(col, z * want_col, rtol=1e-12)
 
 
 def test_geographic_spacing_matches_geodesics():
@@ -281,7 +311,7 @@ def test_failure_in_the_core_leaves_no_file(run_alg, write_dem, tmp_path, monkey
     def broken(*args, **kwargs):
         raise RuntimeError("kernel exploded")
 
-    monkeypatch.setattr(rating, "rate_dem", broken)
+    monkeypatch.setattr(rating, "rate_profiles", broken)
     dem = write_dem(tmp_path / "dem.tif", terrain(6, 6), (0, 30, 0, 0, 0, -30), 32611)
     (tmp_path / "out").mkdir()
     with pytest.raises(Exception, match="kernel exploded"):
@@ -290,14 +320,25 @@ def test_failure_in_the_core_leaves_no_file(run_alg, write_dem, tmp_path, monkey
 
 
 def test_failure_while_writing_leaves_no_file(run_alg, write_dem, tmp_path, monkeypatch):
-    """rate_dem returning the wrong shape makes GDAL's write fail half-way."""
-    monkeypatch.setattr(rating, "rate_dem",
-                        lambda dem, *a, **k: (np.zeros(dem.shape), np.zeros((1, 1))))
-    dem = write_dem(tmp_path / "dem.tif", terrain(6, 6), (0, 30, 0, 0, 0, -30), 32611)
+    """GDAL's write fails half-way, after the first strip went into the temporary file."""
+    monkeypatch.setattr(rate_cells, "STRIP_CELLS", 64)
+    real_write = gdal.Band.WriteArray
+    writes, seen = [], []
+
+    def failing_write(band, *args, **kwargs):
+        writes.append(1)
+        if len(writes) == 3:
+            seen.extend(os.listdir(tmp_path / "out"))
+            return gdal.CE_Failure
+        return real_write(band, *args, **kwargs)
+
+    monkeypatch.setattr(gdal.Band, "WriteArray", failing_write)
+    dem = write_dem(tmp_path / "dem.tif", terrain(40, 30), (0, 30, 0, 0, 0, -30), 32611)
     (tmp_path / "out").mkdir()
-    with pytest.raises(Exception):
+    with pytest.raises(Exception, match="Could not write"):
         run_alg(dem, tmp_path / "out" / "r.tif")
-    assert os.listdir(tmp_path / "out") == []
+    assert len(seen) == 1 and ".part" in seen[0]  # the temporary file was there ...
+    assert os.listdir(tmp_path / "out") == []  # ... and is gone
 
 
 @pytest.mark.parametrize("case", ["1x1", "2x2", "all nodata", "band 2"])
@@ -328,6 +369,180 @@ def test_missing_input_is_refused(run_alg, tmp_path):
     with pytest.raises(QgsProcessingException):
         run_alg(tmp_path / "nothing-here.tif", tmp_path / "r.tif")
     assert not (tmp_path / "r.tif").exists()
+
+
+# ------------------------------------------------------------------------------ strips (bounded memory)
+
+
+@pytest.fixture()
+def core_calls(monkeypatch):
+    """Count the calls of the real rate_profiles (and the cells each got), rating as usual."""
+    class Calls(list):
+        """The shape of each call's profiles; .spacings: each call's spacing per profile."""
+
+    calls = Calls()
+    real = rating.rate_profiles
+
+    def counted(z, valid=None, metric=0, spacing=1.0, *args, **kwargs):
+        calls.append(np.shape(z))
+        spacings.append(np.broadcast_to(np.array(spacing, dtype=float), np.shape(z)[:1]))
+        return real(z, valid, metric, spacing, *args, **kwargs)
+
+    monkeypatch.setattr(rating, "rate_profiles", counted)
+    spacings = calls.spacings = []
+    return calls
+
+
+@pytest.mark.parametrize("metric", [0, 1, 2])
+@pytest.mark.parametrize("strip_cells", [300, 2240])
+def test_strips_rate_exactly_as_the_whole_dem(run_alg, write_dem, tmp_path, monkeypatch,
+                                              core_calls, metric, strip_cells):
+    """Rows in strips of whole rows, columns in strips of whole columns, written block by
+    block: bit for bit what rate_dem gives on the whole DEM.  300 cells: strips of 6 rows and
+    4 columns, across the output's 16-cell tiles; 2240 cells: 32 rows and 32 columns, on its
+    32-cell tiles."""
+    monkeypatch.setattr(rate_cells, "STRIP_CELLS", strip_cells)
+    z = terrain(70, 50, seed=11)
+    z[3, 10:20] = z[40:45, 7] = z[69, 49] = -9999
+    gt = (-3.0, 3 / 3600, 0, 52.0, 0, -3 / 3600)  # geographic: a spacing per row
+    dem = write_dem(tmp_path / "dem.tif", z, gt, 4326, -9999)
+    out = tmp_path / "r.tif"
+    run_alg(dem, out, metric=metric)
+    per_row, per_col = (6, 4) if strip_cells == 300 else (32, 32)
+    assert core_calls == ([(per_row, 50)] * (70 // per_row) + [(70 % per_row, 50)]
+                          + [(per_col, 70)] * (50 // per_col) + [(50 % per_col, 70)])
+    # the spacing the strips got is the DEM's (to 1e-12: the plugin computes it its own way);
+    # rating the whole DEM with exactly that spacing gives the same bits
+    n_row_strips = -(-70 // per_row)
+    rows = np.concatenate(core_calls.spacings[:n_row_strips])
+    cols = np.concatenate(core_calls.spacings[n_row_strips:])
+    want_rows, want_col = expected_geographic_spacing(gt, 70)
+    np.testing.assert_allclose(rows, want_rows, rtol=1e-12)
+    np.testing.assert_allclose(cols, want_col, rtol=1e-12)
+    assert np.all(cols == cols[0])
+    zf, valid, _, _ = read_dem(dem)
+    want_row, want_col = rating.rate_dem(zf, valid, metric, rows, cols[0])
+    row, col = read_ratings(out)[:2]
+    np.testing.assert_array_equal(row, want_row)
+    np.testing.assert_array_equal(col, want_col)
+    assert np.isnan(row[3, 12]) and not np.isnan(row[3, 9])
+    if strip_cells == 2240:
+        # strips on the tiles: each tile written once, so the file is no bigger than a copy
+        # written in one go (a tile written twice would leave its first copy as dead space)
+        ds = gdal.Open(str(out))
+        block = ds.GetRasterBand(1).GetBlockSize()
+        ds = None
+        copy = gdal.Translate(str(tmp_path / "copy.tif"), str(out), creationOptions=[
+            "COMPRESS=DEFLATE", "PREDICTOR=3", "TILED=YES", "INTERLEAVE=BAND",
+            "BLOCKXSIZE={0}".format(block[0]), "BLOCKYSIZE={0}".format(block[1])])
+        copy = None
+        assert os.path.getsize(out) <= os.path.getsize(tmp_path / "copy.tif") + 1024
+
+
+def test_a_strip_is_read_exactly(terrain_sketch_provider, write_dem, tmp_path):
+    """read_band's window reads the same cells GDAL reads there, edges included."""
+    from qgis.core import QgsProcessingException, QgsRasterLayer
+
+    from terrain_sketch.algorithms import raster_input
+
+    z = terrain(37, 23, seed=5)
+    z[0, 0] = z[36, 22] = -1
+    path = write_dem(tmp_path / "dem.tif", z, (-72.0, 1 / 1200, 0, 45.0, 0, -1 / 1200), 4326, -1)
+    layer = QgsRasterLayer(path, "dem", "gdal")
+    assert layer.isValid()
+    for window in [(0, 0, 37, 23), (0, 0, 5, 23), (32, 0, 5, 23), (0, 20, 37, 3),
+                   (7, 3, 11, 9), (36, 22, 1, 1)]:
+        r0, c0, n, m = window
+        values, valid = raster_input.read_band(layer, 1, window=window)
+        np.testing.assert_array_equal(values, z[r0:r0 + n, c0:c0 + m])
+        np.testing.assert_array_equal(valid, z[r0:r0 + n, c0:c0 + m] != -1)
+    whole, _ = raster_input.read_band(layer, 1)
+    np.testing.assert_array_equal(whole, z)
+    for outside in [(30, 0, 8, 23), (0, -1, 5, 5), (0, 0, 0, 5)]:
+        with pytest.raises(ValueError):
+            raster_input.read_band(layer, 1, window=outside)
+    with pytest.raises(QgsProcessingException, match="Band 2"):
+        raster_input.read_band(layer, 2, window=(0, 0, 5, 5))
+
+
+def cancel_at(feedback, percent):
+    feedback.progressChanged.connect(lambda p: feedback.cancel() if p >= percent else None)
+
+
+def test_cancel_after_the_first_strip_stops_there(run_alg, write_dem, tmp_path, core_calls):
+    """A big-ish DEM (2400 x 2000 cells, several strips of rows at the real strip size),
+    cancelled once the first strip is rated: nothing more is rated, nothing is left behind."""
+    from qgis.core import QgsProcessingException, QgsProcessingFeedback
+
+    height, width = 2400, 2000
+    strips = list(rate_cells._strips(height, width, rate_cells._tile_size(width, height)))
+    rows_per_strip = strips[0][1]
+    assert len(strips) >= 3 and rows_per_strip * width <= rate_cells.STRIP_CELLS
+    z = terrain(height, width, seed=2)
+    dem = write_dem(tmp_path / "dem.tif", z, (500000, 10, 0, 4000000, 0, -10), 32632)
+    feedback = QgsProcessingFeedback()
+    cancel_at(feedback, 50 * rows_per_strip / height)  # the first strip is done
+    (tmp_path / "out").mkdir()
+    with pytest.raises(QgsProcessingException, match="Cancelled"):
+        run_alg(dem, tmp_path / "out" / "r.tif", feedback=feedback)
+    assert core_calls == [(rows_per_strip, width)]
+    assert os.listdir(tmp_path / "out") == []
+
+
+def test_cancel_in_the_column_pass_leaves_no_file(run_alg, write_dem, tmp_path, monkeypatch,
+                                                  core_calls):
+    """Cancelled after the first strip of columns, with every row already in the temporary
+    file: no output, no temporary file, no more rating."""
+    from qgis.core import QgsProcessingException, QgsProcessingFeedback
+
+    monkeypatch.setattr(rate_cells, "STRIP_CELLS", 16 * 100)  # 16 rows or columns a strip
+    z = terrain(100, 80, seed=8)
+    dem = write_dem(tmp_path / "dem.tif", z, (0, 30, 0, 0, 0, -30), 32611)
+    feedback = QgsProcessingFeedback()
+    cancel_at(feedback, 50 + 50 * 16 / 80)
+    (tmp_path / "out").mkdir()
+    with pytest.raises(QgsProcessingException, match="Cancelled"):
+        run_alg(dem, tmp_path / "out" / "r.tif", feedback=feedback)
+    assert core_calls == [(16, 80)] * 6 + [(4, 80)] + [(16, 100)]
+    assert os.listdir(tmp_path / "out") == []
+
+
+def test_cancel_while_a_strip_is_written_stops_before_the_next(run_alg, write_dem, tmp_path,
+                                                              monkeypatch, core_calls):
+    """Cancel is checked between strips too, not only by the rating core."""
+    from qgis.core import QgsProcessingException, QgsProcessingFeedback
+
+    monkeypatch.setattr(rate_cells, "STRIP_CELLS", 16 * 40)
+    feedback = QgsProcessingFeedback()
+    real_write = gdal.Band.WriteArray
+
+    def write_then_cancel(band, *args, **kwargs):
+        feedback.cancel()
+        return real_write(band, *args, **kwargs)
+
+    monkeypatch.setattr(gdal.Band, "WriteArray", write_then_cancel)
+    dem = write_dem(tmp_path / "dem.tif", terrain(64, 40, seed=3), (0, 30, 0, 0, 0, -30), 32611)
+    (tmp_path / "out").mkdir()
+    with pytest.raises(QgsProcessingException, match="Cancelled"):
+        run_alg(dem, tmp_path / "out" / "r.tif", feedback=feedback)
+    assert core_calls == [(16, 40)]
+    assert os.listdir(tmp_path / "out") == []
+
+
+def test_progress_moves_smoothly(run_alg, write_dem, tmp_path, monkeypatch):
+    """Rows fill 0-50 %, columns 50-100 %, never backwards, in steps of at most one strip."""
+    from qgis.core import QgsProcessingFeedback
+
+    monkeypatch.setattr(rate_cells, "STRIP_CELLS", 16 * 60)
+    dem = write_dem(tmp_path / "dem.tif", terrain(60, 64, seed=9), (0, 30, 0, 0, 0, -30), 32611)
+    feedback = QgsProcessingFeedback()
+    seen = []
+    feedback.progressChanged.connect(seen.append)
+    run_alg(dem, tmp_path / "r.tif", feedback=feedback)
+    assert seen[-1] == 100
+    assert all(b >= a for a, b in zip(seen, seen[1:]))
+    assert max(b - a for a, b in zip([0] + seen, seen)) <= 50 * 16 / 60 + 1e-9
+    assert any(49 < p <= 50 for p in seen) and len(set(seen)) >= 8
 
 
 # ------------------------------------------------------------------------------ qgis_process
