@@ -230,7 +230,7 @@ class CompareMethods(TerrainSketchAlgorithm):
             for metric in metrics:
                 row = by_key[(metric, stroke_type)]
                 if stroke_type == compare.TOTAL:
-                    cells.append("{0} strokes, {1} cells ({2:.1f} %)".format(
+                    cells.append(self.tr("{0} strokes, {1} cells ({2:.1f} %)").format(
                         row.n_strokes, row.n_cells, row.cell_share))
                 elif not choices.draw[corecells.TYPES.index(stroke_type)]:
                     cells.append(self.tr("not drawn"))
@@ -251,7 +251,7 @@ class CompareMethods(TerrainSketchAlgorithm):
                 if stroke_type == compare.TOTAL:
                     cells.append("{0} ({1:.1f} %)".format(row.n_core, row.core_share))
                 else:
-                    cells.append("{0:.4g} {1}: {2} ({3:.2f} %)".format(
+                    cells.append(self.tr("{0:.4g} {1}: {2} ({3:.2f} %)").format(
                         row.tolerance, UNITS[metric], row.n_core, row.core_share))
             if stroke_type == compare.TOTAL:
                 totals.add(len(table_rows))

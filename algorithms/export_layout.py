@@ -10,6 +10,7 @@ import uuid
 
 from osgeo import gdal
 from qgis.core import (
+    Qgis,
     QgsFillSymbol,
     QgsLayoutExporter,
     QgsLayoutItemMap,
@@ -36,8 +37,11 @@ from .base import TerrainSketchAlgorithm
 if hasattr(QgsUnitTypes, "LayoutMillimeters"):
     MILLIMETRES = QgsUnitTypes.LayoutMillimeters
 else:  # QGIS 4: Qgis.LayoutUnit
-    from qgis.core import Qgis
     MILLIMETRES = Qgis.LayoutUnit.Millimeters
+if hasattr(Qgis, "ProcessingAlgorithmFlag"):  # QGIS >= 3.36 (and 4, where the old is gone)
+    NO_THREADING = Qgis.ProcessingAlgorithmFlag.NoThreading
+else:
+    NO_THREADING = QgsProcessingAlgorithm.Flag.FlagNoThreading
 
 
 def fitted_extent(extent, width, height):
@@ -77,7 +81,7 @@ class ExportLayout(TerrainSketchAlgorithm):
 
     def flags(self):
         # Print layouts render on the main thread, as QGIS's own layout exports do.
-        return super().flags() | QgsProcessingAlgorithm.Flag.FlagNoThreading
+        return super().flags() | NO_THREADING
 
     def shortHelpString(self):  # noqa: N802
         return self.tr(

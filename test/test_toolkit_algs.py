@@ -645,3 +645,50 @@ def test_no_nan_tolerance_rows_in_the_guide(run, bt, tmp_path):
         assert math.isfinite(float(row["tolerance"]))
         if float(row["share"]) == 0:
             assert int(row["n_core"]) == 0
+
+
+# ------------------------------------------------------------------------------ modeller
+
+
+def test_a_model_draws_profiles_and_prints_them(terrain_sketch_provider, bt, tmp_path):
+    """The modeller can chain the toolkit: DEM -> profiles -> exportlayout (an SVG)."""
+    from qgis.core import (
+        QgsProcessingContext,
+        QgsProcessingFeedback,
+        QgsProcessingModelAlgorithm,
+        QgsProcessingModelChildAlgorithm,
+        QgsProcessingModelChildParameterSource as Source,
+        QgsProcessingModelOutput,
+        QgsProcessingModelParameter,
+        QgsProcessingParameterRasterLayer,
+    )
+
+    model = QgsProcessingModelAlgorithm("profiles to print", "tests")
+    model.addModelParameter(QgsProcessingParameterRasterLayer("DEM", "DEM"),
+                            QgsProcessingModelParameter("DEM"))
+    profiles = QgsProcessingModelChildAlgorithm("terrainsketch:profiles")
+    profiles.setChildId("profiles")
+    profiles.addParameterSources("INPUT", [Source.fromModelParameter("DEM")])
+    for name, value in (("BAND", 1), ("Z_FACTOR", 1.0), ("VIEW", WEST), ("EVERY_NTH", 3),
+                        ("VERTICAL_EXAGGERATION", 3.0), ("PROFILE_SEPARATION", 0.0)):
+        profiles.addParameterSources(name, [Source.fromStaticValue(value)])
+    model.addChildAlgorithm(profiles)
+    export = QgsProcessingModelChildAlgorithm("terrainsketch:exportlayout")
+    export.setChildId("export")
+    export.addParameterSources("LAYOUT", [Source.fromChildOutput("profiles", "OUTPUT")])
+    for name, value in (("WIDTH", 150.0), ("HEIGHT", 100.0), ("MARGIN", 5.0), ("DPI", 100)):
+        export.addParameterSources(name, [Source.fromStaticValue(value)])
+    output = QgsProcessingModelOutput("SVG", "SVG")
+    output.setChildId("export")
+    output.setChildOutputName("OUTPUT_SVG")
+    export.setModelOutputs({"SVG": output})
+    model.addChildAlgorithm(export)
+    model.updateDestinationParameters()
+    assert profiles.algorithm() is not None and export.algorithm() is not None
+
+    svg = tmp_path / "model.svg"
+    context, feedback = QgsProcessingContext(), QgsProcessingFeedback()
+    results, ok = model.run({"DEM": str(bt), "export:SVG": str(svg)}, context, feedback)
+    assert ok
+    paths, images, _ = svg_strokes(svg)
+    assert len(paths) > 40 and images == []  # 120 columns from the west: 40 profiles drawn
