@@ -8,4 +8,9 @@
   strokes      -- strings of core cells extended and merged into p-strokes (section 4)
   layout       -- the vertical-oblique drawing with hidden lines removed exactly (section 5)
   sketch       -- the whole pipeline for one view, as the Processing algorithm calls it
+and the cartographer's toolkit around it:
+  profiles     -- the DEM as profile lines in the sketch's layout (every n-th, hidden lines)
+  corecell_points -- the sketch's core cells as points on the map
+  guide        -- the tolerance guide: rating distributions and the share mode's tolerances
+  compare      -- the three metrics sketched at matched core-cell counts (chapter 4)
 """
