@@ -353,8 +353,9 @@ class Run:
             assert s["n_cells"] == last - first + 1
             assert self.valid[d, first:last + 1].all(), "a stroke over nodata"
             if s["stroke_type"] == "horizon":
-                # the most distant profile, one feature per run of valid cells
-                assert d == self.z.shape[0] - 1 and s["max_rating"] is None
+                # the most distant profile with elevations, one feature per run of valid cells
+                assert d == np.flatnonzero(self.valid.any(axis=1))[-1]
+                assert s["max_rating"] is None
                 assert first == 0 or not self.valid[d, first - 1]
                 assert last == n - 1 or not self.valid[d, last + 1]
             pts = s["points"]
