@@ -498,10 +498,11 @@ class Run:
         # the horizon is on the map whole; in the layout as far as it is visible (checked above)
         horizon = [s for s in self.strokes if s["stroke_type"] == "horizon"]
         if self.params["HORIZON"]:
-            # (a DEM whose last profile is all nodata, as in a USGS collar, has no horizon)
-            assert all(s["profile"] == n_prof - 1 for s in horizon)
-            assert bool(horizon) == bool(self.valid[n_prof - 1].any())
-            assert sum(s["n_cells"] for s in horizon) == int(self.valid[n_prof - 1].sum())
+            # (where the last profiles are all nodata, as in a USGS collar, the horizon is
+            # the farthest profile that has elevations)
+            back = np.flatnonzero(self.valid.any(axis=1))[-1]
+            assert horizon and all(s["profile"] == back for s in horizon)
+            assert sum(s["n_cells"] for s in horizon) == int(self.valid[back].sum())
         else:
             assert horizon == []
             assert not [p for p in self.layout if p["stroke_type"] == "horizon"]
