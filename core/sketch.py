@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import corecells, layout, strokes, views
+from . import corecells, depth, layout, strokes, views
 from .corecells import SHARE, VALUE  # noqa: F401  (re-exported for callers)
 from .errors import Cancelled
 
@@ -30,6 +30,8 @@ class SketchParams:
     horizon: bool = True
     simplify_method: int = 0  # 0 Visvalingam, 1 Douglas-Peucker
     simplify_tolerance: float = 0.0  # layout units; 0: no simplification
+    depth_detail: float = 0.0  # tol(d) = tol * (1 + depth_detail * depth(d)); 0: the thesis's
+    horizon_back_edge: bool = False  # horizon along the farthest valid cell of each column
 
 
 @dataclass
@@ -63,6 +65,7 @@ class Stroke:
     max_rating: float
     map_xyz: np.ndarray  # (N, 3) on the map, in the DEM's CRS
     layout_parts: list  # visible parts, each (M, 2) in layout coordinates
+    depth: float = 0.0  # of its profile: 0 at the front, 1 at the back (core.depth)
 
 
 @dataclass
@@ -118,6 +121,14 @@ def sketch(grid, row_rating, col_rating, params, progress=None):
     n_prof = z_view.shape[0]
     drawn_y = (y0 + (np.arange(n_prof)[:, None] + 0.5) * separation
                + params.vertical_exaggeration * grid.height_scale * (z_view - z_min))
+    profile_depth = depth.profile_depth(valid_view)
+    edge = None
+    if params.horizon and params.horizon_back_edge and n_prof:
+        # The back edge as one more, farthest profile: hidden by everything else, ties visible.
+        edge = _back_edge(valid_view)
+        edge_y = np.where(edge >= 0, drawn_y[np.maximum(edge, 0), np.arange(edge.size)], np.nan)
+        drawn_y = np.vstack((drawn_y, edge_y))
+        valid_view = np.vstack((valid_view, edge >= 0))
     report(0.05)
     t0, t1 = layout.visible_intervals(drawn_y, valid_view)
     report(0.3)
@@ -127,7 +138,7 @@ def sketch(grid, row_rating, col_rating, params, progress=None):
     for i, name in enumerate(corecells.TYPES):
         sign = corecells.SIGNS[i]
         rating = parallel if corecells.USES_PARALLEL[i] else orthogonal
-        core = corecells.core_mask(rating, sign, tolerances[i])
+        core = depth.core_mask(rating, sign, tolerances[i], profile_depth, params.depth_detail)
         n_core = int(np.count_nonzero(core))
         stats = TypeStats(name, bool(params.draw[i]), tolerances[i], n_core,
                           100.0 * n_core / n_valid if n_valid else 0.0, 0, 0)
@@ -145,9 +156,13 @@ def sketch(grid, row_rating, col_rating, params, progress=None):
             parts = _simplified(parts, params, along, x0)
             result.strokes.append(Stroke(
                 name, d, first, last, int(found["n_cells"][j]), int(found["n_core"][j]),
-                float(found["max_rating"][j]), _map_xyz(grid, view, d, u, z), parts))
+                float(found["max_rating"][j]), _map_xyz(grid, view, d, u, z), parts,
+                float(profile_depth[d])))
         report(0.3 + 0.15 * (i + 1))
-    if params.horizon and n_prof:
+    if edge is not None:
+        result.strokes.extend(_back_edge_horizon(grid, view, z_view, drawn_y, t0, t1, edge,
+                                                 params, along, x0))
+    elif params.horizon and n_prof:
         # The most distant profile, one feature per run of valid cells, subject to hiding.
         d = n_prof - 1
         line = valid_view[d]
@@ -159,7 +174,7 @@ def sketch(grid, row_rating, col_rating, params, progress=None):
             result.strokes.append(Stroke(
                 HORIZON, d, first, last, last - first + 1, 0, 0.0,
                 _map_xyz(grid, view, d, u, z_view[d, first:last + 1]),
-                _simplified(parts, params, along, x0)))
+                _simplified(parts, params, along, x0), float(profile_depth[d])))
     report(1.0)
     return result
 
@@ -179,3 +194,30 @@ def _map_xyz(grid, view, d, u, z):
     col, row = views.grid_position(view, grid.z.shape, d, u)
     x0, a, b, y0, c, e = grid.geotransform
     return np.column_stack((x0 + col * a + row * b, y0 + col * c + row * e, z))
+
+
+def _back_edge(valid_view):
+    """Per column k, the farthest profile holding a valid cell there (-1: none)."""
+    n_prof = valid_view.shape[0]
+    farthest = n_prof - 1 - np.argmax(valid_view[::-1], axis=0)
+    return np.where(valid_view.any(axis=0), farthest, -1)
+
+
+def _back_edge_horizon(grid, view, z_view, drawn_y, t0, t1, edge, params, along, x0):
+    """The horizon of a view whose back profile does not span the DEM (a rotated grid): the
+    polyline through the farthest valid cell of each column, one feature per run of columns,
+    as far as it is visible (it is the last row of drawn_y)."""
+    line = edge >= 0
+    run_first = np.flatnonzero(line & ~np.concatenate(([False], line[:-1])))
+    run_last = np.flatnonzero(line & ~np.concatenate((line[1:], [False])))
+    out = []
+    for first, last in zip(run_first.tolist(), run_last.tolist()):
+        k = np.arange(first, last + 1)
+        d = edge[k]
+        u = k + 0.5
+        parts = layout.visible_pieces(drawn_y, t0, t1, drawn_y.shape[0] - 1, float(u[0]),
+                                      float(u[-1]))
+        out.append(Stroke(HORIZON, int(d.max()), first, last, last - first + 1, 0, 0.0,
+                          _map_xyz(grid, view, d, u, z_view[d, k]),
+                          _simplified(parts, params, along, x0), 1.0))
+    return out
