@@ -34,9 +34,9 @@ from qgis.core import (
 from qgis.PyQt.QtCore import QCoreApplication, QVariant
 from qgis.PyQt.QtGui import QIcon
 
-from ..core import corecells, rating, sketch, views
+from ..core import azimuth, corecells, rating, sketch, views
 from ..core.errors import Cancelled
-from . import raster_input, styles
+from . import any_direction, raster_input, style_variants, styles
 from .rate_cells import ICON_PATH
 
 TYPE_LABELS = ("+parallel (silhouettes)", "+orthogonal (ridges and spurs)",
@@ -46,12 +46,14 @@ STAT_NAMES = (("TOLERANCE", "tolerance used"), ("N_CORE", "core cells"),
               ("N_STROKE_CELLS", "cells in p-strokes"))
 
 
-def stroke_fields():
+def stroke_fields(with_depth=False):
     fields = QgsFields()
     fields.append(QgsField("stroke_type", QVariant.String, len=12))
     for name in ("profile", "first_cell", "last_cell", "n_cells", "n_core"):
         fields.append(QgsField(name, QVariant.Int))
     fields.append(QgsField("max_rating", QVariant.Double))
+    if with_depth:  # only with depth cueing, so other sketches keep SPEC 8's fields exactly
+        fields.append(QgsField("depth", QVariant.Double))
     return fields
 
 
@@ -70,10 +72,17 @@ class Sketch(QgsProcessingAlgorithm):
     HORIZON = "HORIZON"
     OUTPUT_STROKES = "OUTPUT_STROKES"
     OUTPUT_LAYOUT = "OUTPUT_LAYOUT"
+    AZIMUTH = "AZIMUTH"
+    DEPTH_CUEING = "DEPTH_CUEING"
+    DEPTH_DETAIL = "DEPTH_DETAIL"
+    NEG_PARALLEL_SYMBOL = "NEG_PARALLEL_SYMBOL"
+    ANY_DIRECTION = 4  # VIEW option: from AZIMUTH
 
     def __init__(self):
         super().__init__()
         self._dest_ids = []
+        self._renderer = None
+        self._view_text = ""
 
     def tr(self, string):
         return QCoreApplication.translate("Sketch", string)
@@ -114,7 +123,16 @@ class Sketch(QgsProcessingAlgorithm):
             "<p><b>Cell ratings</b> (optional): the output of <i>Rate cells</i> for the same "
             "DEM, so the slow rating runs once for many sketches.</p>"
             "<p><b>View from</b>: the side the viewer stands on. Profiles across the line of "
-            "sight are drawn: rows from the south or north, columns from the west or east.</p>"
+            "sight are drawn: rows from the south or north, columns from the west or east. "
+            "<i>Any direction</i> takes the <b>Azimuth</b> (degrees clockwise from north, the "
+            "direction the viewer looks from: 180 from the south, 225 from the south-west): the "
+            "DEM is resampled (bilinear, same cell size, nodata outside the DEM) onto a grid "
+            "whose rows run across the line of sight, rated anew (one extra rating per view, "
+            "kept for the session, so repeating a DEM and azimuth in a model rates it once; "
+            "<i>Cell ratings</i> do not apply and are ignored) and sketched; the strokes on the "
+            "map are carried back to the DEM's coordinates, and <i>profile</i>, "
+            "<i>first_cell</i> and <i>last_cell</i> count the rotated grid's profiles and "
+            "cells. Azimuths 0, 90, 180 and 270 are the four sides exactly.</p>"
             "<p><b>Tolerances as</b>: <i>share of cells</i> (default) sets each type's tolerance "
             "so that the given per cent of the DEM's valid cells become its core cells, which "
             "carries over between DEMs; <i>rating value</i> takes the tolerance as a rating "
@@ -139,6 +157,16 @@ class Sketch(QgsProcessingAlgorithm):
             "plan-oblique map.</p>"
             "<p><b>Draw the horizon</b>: adds the most distant profile (as far as it is "
             "visible).</p>"
+            "<p><b>Depth cueing</b>: strokes lighter and/or thinner with distance. Both outputs "
+            "get a field <i>depth</i>, 0 at the front profile and 1 at the back, and a style "
+            "whose stroke colour and width are data-defined from it: change the ramp in the "
+            "symbol's data-defined assistant.</p>"
+            "<p><b>Depth-dependent detail</b> s (0 = off): each type's tolerance rises with "
+            "depth, tol(d) = tol &times; (1 + s &times; depth(d)): near profiles keep their core "
+            "cells, distant ones only the main features (thesis section 3.3.1.5). The "
+            "statistics report the front's tolerance and the core cells actually kept.</p>"
+            "<p><b>Symbol of -parallel strokes</b>: a solid line (the thesis's sketches) or rows "
+            "of short vertical ticks (its appendix C.3).</p>"
             "<p><b>Strokes on the map</b>: the p-strokes along their rows or columns, 3-D lines "
             "in the DEM's CRS. <b>Sketch layout</b>: the vertical-oblique drawing with hidden "
             "parts clipped away, in the DEM's CRS (a UTM zone for a geographic DEM). Both are "
@@ -161,7 +189,8 @@ class Sketch(QgsProcessingAlgorithm):
             self.RATING, self.tr("Cell ratings from 'Rate cells' (optional)"), optional=True))
         self.addParameter(QgsProcessingParameterEnum(
             self.VIEW, self.tr("View from"),
-            options=[self.tr("South"), self.tr("West"), self.tr("North"), self.tr("East")],
+            options=[self.tr("South"), self.tr("West"), self.tr("North"), self.tr("East"),
+                     self.tr("Any direction (AZIMUTH)")],
             defaultValue=0))
         self.addParameter(QgsProcessingParameterEnum(
             self.TOLERANCE_MODE, self.tr("Tolerances as"),
@@ -208,6 +237,27 @@ class Sketch(QgsProcessingAlgorithm):
                 self.addOutput(QgsProcessingOutputNumber(
                     "{0}_{1}".format(stat, key),
                     self.tr("{0}: {1}").format(corecells.TYPES[i], self.tr(what))))
+        # Beyond the thesis (issue 6).  Optional, so that runs and models that do not name
+        # them keep working (qgis_process 3.22 rejects a missing non-optional parameter).
+        self.addParameter(QgsProcessingParameterNumber(
+            self.AZIMUTH, self.tr("Azimuth of the viewer (degrees clockwise from north; "
+                                  "VIEW 'Any direction')"),
+            type=QgsProcessingParameterNumber.Type.Double, defaultValue=180.0, minValue=0.0,
+            maxValue=360.0, optional=True))
+        self.addParameter(QgsProcessingParameterEnum(
+            self.DEPTH_CUEING, self.tr("Depth cueing (adds the field 'depth')"),
+            options=[self.tr("Off"), self.tr("Lighter and thinner with distance"),
+                     self.tr("Lighter with distance"), self.tr("Thinner with distance")],
+            defaultValue=0, optional=True))
+        self.addParameter(QgsProcessingParameterNumber(
+            self.DEPTH_DETAIL, self.tr("Depth-dependent detail: tolerance at the back is "
+                                       "(1 + this) times the front's (0 = off)"),
+            type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0,
+            optional=True))
+        self.addParameter(QgsProcessingParameterEnum(
+            self.NEG_PARALLEL_SYMBOL, self.tr("Symbol of -parallel strokes"),
+            options=[self.tr("Solid line"), self.tr("Short vertical ticks (appendix C.3)")],
+            defaultValue=0, optional=True))
 
     # ------------------------------------------------------------------ processing
 
@@ -223,11 +273,18 @@ class Sketch(QgsProcessingAlgorithm):
             raise QgsProcessingException(
                 self.tr("Z_FACTOR must be a number greater than 0, not {0}.").format(z_factor))
         params = self._sketch_params(parameters, context)
+        rotated = self._view_direction(parameters, context, params)  # azimuth, or None
+        cueing = self._style_options(parameters, context)
 
         dem, valid, info = raster_input.read_dem(dem_layer, band, feedback)
         row_spacing, col_spacing = raster_input.spacing_in_metres(dem_layer, info, feedback)
         rating_layer = self.parameterAsRasterLayer(parameters, self.RATING, context)
-        if rating_layer is not None:
+        if rotated is not None:
+            if rating_layer is not None:
+                feedback.pushWarning(self.tr(
+                    "RATING does not apply to a view from azimuth {0:g}: the DEM is resampled "
+                    "across that line of sight and rated anew; RATING is ignored.").format(rotated))
+        elif rating_layer is not None:
             row_rating, col_rating = raster_input.read_rating(rating_layer, dem_layer, valid,
                                                               metric, feedback)
         else:
@@ -253,7 +310,11 @@ class Sketch(QgsProcessingAlgorithm):
             return not steps.isCanceled()
 
         try:
-            result = sketch.sketch(grid, row_rating, col_rating, params, sketch_progress)
+            if rotated is not None:
+                result = any_direction.sketch(grid, dem, valid, metric, z_factor, params,
+                                              rotated, steps)
+            else:
+                result = sketch.sketch(grid, row_rating, col_rating, params, sketch_progress)
         except Cancelled:
             raise QgsProcessingException(self.tr("Cancelled: nothing was written.")) from None
         if steps.isCanceled():
@@ -262,7 +323,7 @@ class Sketch(QgsProcessingAlgorithm):
         self._report(result, params, steps)
 
         # Everything is computed: write both outputs in one go (no partial output on cancel).
-        fields = stroke_fields()
+        fields = stroke_fields(with_depth=cueing != style_variants.DEPTH_OFF)
         sink, strokes_id = self.parameterAsSink(
             parameters, self.OUTPUT_STROKES, context, fields, QgsWkbTypes.Type.LineStringZ,
             dem_layer.crs())
@@ -278,6 +339,8 @@ class Sketch(QgsProcessingAlgorithm):
             attributes = [stroke.stroke_type, stroke.profile, stroke.first_cell,
                           stroke.last_cell, stroke.n_cells, stroke.n_core,
                           None if stroke.stroke_type == sketch.HORIZON else stroke.max_rating]
+            if cueing != style_variants.DEPTH_OFF:
+                attributes.append(stroke.depth)
             feature = QgsFeature(fields)
             feature.setAttributes(attributes)
             xyz = stroke.map_xyz
@@ -303,7 +366,7 @@ class Sketch(QgsProcessingAlgorithm):
         return outputs
 
     def postProcessAlgorithm(self, context, feedback):  # noqa: N802
-        styles.style_outputs(self._dest_ids, context, feedback)
+        styles.style_outputs(self._dest_ids, context, feedback, self._renderer)
         return {}
 
     # ------------------------------------------------------------------ helpers
@@ -333,8 +396,13 @@ class Sketch(QgsProcessingAlgorithm):
             if not math.isfinite(value) or value < 0:
                 raise QgsProcessingException(
                     self.tr("{0} must be 0 or more, not {1}.").format(name, value))
+        depth_detail = self._optional_double(parameters, self.DEPTH_DETAIL, context, 0.0)
+        if not math.isfinite(depth_detail) or depth_detail < 0:
+            raise QgsProcessingException(
+                self.tr("DEPTH_DETAIL must be 0 or more, not {0}.").format(depth_detail))
         return sketch.SketchParams(
             view=self.parameterAsEnum(parameters, self.VIEW, context),
+            depth_detail=depth_detail,
             tolerance_mode=mode, draw=tuple(draw), tolerances=tuple(tolerances),
             extend_left=tuple(left), extend_right=tuple(right),
             vertical_exaggeration=self.parameterAsDouble(
@@ -344,6 +412,39 @@ class Sketch(QgsProcessingAlgorithm):
             simplify_method=self.parameterAsEnum(parameters, self.SIMPLIFY_METHOD, context),
             simplify_tolerance=self.parameterAsDouble(
                 parameters, self.SIMPLIFY_TOLERANCE, context))
+
+    def _optional_double(self, parameters, name, context, default):
+        if parameters.get(name) is None:
+            return default
+        return self.parameterAsDouble(parameters, name, context)
+
+    def _view_direction(self, parameters, context, params):
+        """The azimuth of a rotated view, or None for the four sides (a cardinal AZIMUTH with
+        VIEW 4 becomes that side's view: no resampling, and RATING applies)."""
+        self._view_text = ""
+        if params.view != self.ANY_DIRECTION:
+            return None
+        value = self._optional_double(parameters, self.AZIMUTH, context, 180.0)
+        if not (math.isfinite(value) and 0.0 <= value <= 360.0):
+            raise QgsProcessingException(self.tr(
+                "AZIMUTH must be between 0 and 360 degrees (clockwise from north, the direction "
+                "the viewer looks from), not {0}.").format(value))
+        side = azimuth.cardinal_view(value)
+        if side is not None:
+            params.view = side
+            return None
+        self._view_text = self.tr("View from azimuth {0:g} degrees").format(value)
+        params.view = views.SOUTH  # of the rotated grid
+        return azimuth.normalise(value)
+
+    def _style_options(self, parameters, context):
+        cueing = (self.parameterAsEnum(parameters, self.DEPTH_CUEING, context)
+                  if parameters.get(self.DEPTH_CUEING) is not None else style_variants.DEPTH_OFF)
+        symbol = (self.parameterAsEnum(parameters, self.NEG_PARALLEL_SYMBOL, context)
+                  if parameters.get(self.NEG_PARALLEL_SYMBOL) is not None
+                  else style_variants.NEG_PARALLEL_SOLID)
+        self._renderer = style_variants.renderer_factory(cueing, symbol)
+        return cueing
 
     def _grid(self, layer, dem, valid, z_factor, info, row_spacing, col_spacing, context,
               feedback):
@@ -372,8 +473,11 @@ class Sketch(QgsProcessingAlgorithm):
                            cell_height=info.y_res, height_scale=1.0 / metres), crs
 
     def _report(self, result, params, feedback):
-        feedback.pushInfo(self.tr("View from the {0}; profile separation {1:g} map units.")
-                          .format(views.VIEW_NAMES[params.view], result.separation))
+        view_text = self._view_text or self.tr("View from the {0}").format(
+            views.VIEW_NAMES[params.view])
+        feedback.pushInfo(self.tr("{0}; profile separation {1:g} map units; lowest elevation "
+                                  "(z_min of the layout) {2:g}.")
+                          .format(view_text, result.separation, result.z_min))
         for s in result.stats:
             if not s.drawn:
                 feedback.pushInfo(self.tr("{0}: not drawn.").format(s.stroke_type))

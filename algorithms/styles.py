@@ -40,14 +40,15 @@ def sketch_renderer():
     return QgsCategorizedSymbolRenderer("stroke_type", categories)
 
 
-def apply_style(layer):
-    layer.setRenderer(sketch_renderer())
+def apply_style(layer, renderer=None):
+    """renderer: a function returning the renderer to use (default: sketch_renderer)."""
+    layer.setRenderer((renderer or sketch_renderer)())
     layer.triggerRepaint()
 
 
-def save_style_with_output(layer, feedback=None):
+def save_style_with_output(layer, feedback=None, renderer=None):
     """Store the style in the output so that QGIS applies it whenever the layer is opened."""
-    apply_style(layer)
+    apply_style(layer, renderer)
     source = layer.source()
     path = source.split("|")[0]
     if layer.providerType() == "memory" or not os.path.isfile(path):
@@ -69,25 +70,30 @@ class StylePostProcessor(QgsProcessingLayerPostProcessorInterface):
 
     instances = []  # QGIS does not own Python post-processors: keep them alive
 
+    def __init__(self, renderer=None):
+        super().__init__()
+        self.renderer = renderer
+
     def postProcessLayer(self, layer, context, feedback):  # noqa: N802 (QGIS's name)
         if isinstance(layer, QgsVectorLayer) and layer.isValid():
-            apply_style(layer)
+            apply_style(layer, self.renderer)
 
     @classmethod
-    def create(cls):
-        processor = cls()
+    def create(cls, renderer=None):
+        processor = cls(renderer)
         cls.instances.append(processor)
         return processor
 
 
-def style_outputs(dest_ids, context, feedback):
-    """Style each written output (by its destination id), in the file and in the GUI."""
+def style_outputs(dest_ids, context, feedback, renderer=None):
+    """Style each written output (by its destination id), in the file and in the GUI.
+    renderer: a function returning the renderer (default: sketch_renderer)."""
     for dest_id in dest_ids:
         if not dest_id:
             continue
         layer = QgsProcessingUtils.mapLayerFromString(dest_id, context)
         if isinstance(layer, QgsVectorLayer) and layer.isValid():
-            save_style_with_output(layer, feedback)
+            save_style_with_output(layer, feedback, renderer)
         if context.willLoadLayerOnCompletion(dest_id):
             context.layerToLoadOnCompletionDetails(dest_id).setPostProcessor(
-                StylePostProcessor.create())
+                StylePostProcessor.create(renderer))

@@ -273,7 +273,7 @@ class RotatedSketch:
 
 
 def sketch_rotated(grid, dem, valid, params, azimuth, metric=rating.AREA, z_factor=1.0,
-                   progress=None, cache=None, cache_key=None, kernel=None):
+                   progress=None, cache=None, cache_key=None, kernel=None, rotation=None):
     """Sketch the DEM seen from ``azimuth`` through the rotated grid (see the module text).
 
     grid: the DEM's ``sketch.Grid`` (z = dem * z_factor); dem, valid: the raw band and its
@@ -282,14 +282,16 @@ def sketch_rotated(grid, dem, valid, params, azimuth, metric=rating.AREA, z_fact
     rotated grid is sketched from its south, with the horizon along its back edge).  cache and
     cache_key: a ``RatingCache`` and a hashable key naming DEM, band, metric, z factor (the
     azimuth is added here); nothing is cached without both.  progress(fraction) returning False
-    cancels (errors.Cancelled).  Works at any azimuth, the four sides included (tests use that);
-    callers sketch those with the cardinal views instead.
+    cancels (errors.Cancelled).  rotation: ``plan(...)`` for this grid and azimuth, if the caller
+    made it already.  Works at any azimuth, the four sides included (tests use that); callers
+    sketch those with the cardinal views instead.
     """
     def report(fraction):
         if progress is not None and progress(fraction) is False:
             raise Cancelled()
 
-    rot = plan(grid.z.shape, grid.geotransform, grid.cell_width, grid.cell_height, azimuth)
+    rot = rotation or plan(grid.z.shape, grid.geotransform, grid.cell_width, grid.cell_height,
+                           azimuth)
     key = None if cache is None or cache_key is None else (cache_key, rot.azimuth)
     hit = cache.get(key) if key is not None else None
     if hit is None:

@@ -266,6 +266,26 @@ def test_rotated_strokes_stay_on_the_dem_at_their_elevation(shared_data, az):
     assert checked > 200
 
 
+@pytest.mark.parametrize("az", [40.0, 160.0])
+def test_rotated_strokes_never_stand_on_nodata(shared_data, az):
+    """The San Francisco South DEM has a collar of nodata: every stroke vertex at a cell
+    centre of the rotated grid lies in a valid DEM cell (the strict nodata rule)."""
+    z, gt = read_real(shared_data, name="real/sanfranciscos.dem")
+    assert np.isnan(z).sum() > 1000
+    g = real_grid(z * 0.3048, gt)
+    done = azimuth.sketch_rotated(g, z, np.isfinite(z), sketch.SketchParams(), az,
+                                  z_factor=0.3048)
+    x0, dx, _, y0, _, dy = gt
+    checked = 0
+    for s in done.result.strokes:
+        for x, y, h in s.map_xyz:
+            if _at_a_cell_centre(done, x, y):
+                r, c = int((y - y0) // dy), int((x - x0) // dx)
+                assert np.isfinite(z[r, c]), (s.stroke_type, x, y)
+                checked += 1
+    assert checked > 5000
+
+
 def _at_a_cell_centre(done, x, y):
     """Is the map point (x, y) a cell centre of the rotated grid?"""
     x0, a, b, y0, c, e = done.rotation.geotransform
