@@ -1,11 +1,12 @@
 """terrainsketch:sketch beyond the thesis (issue 6), end to end: any azimuth, depth cueing,
-depth-dependent detail and tick symbolism.
+depth-dependent detail, tick symbolism and the plan-oblique recipe of the README.
 
 Through processing.run (in this process) and through qgis_process on a real DEM.  Outputs are
-read back from the written GeoPackages and checked against the DEM itself, the cardinal views
-and pictures rendered by QGIS.
+read back from the written GeoPackages and checked against the DEM itself, the cardinal views,
+the README's own recipe, and pictures rendered by QGIS.
 """
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ ALG = "terrainsketch:sketch"
 TYPE_KEYS = ("POS_PARALLEL", "POS_ORTHOGONAL", "NEG_ORTHOGONAL", "NEG_PARALLEL")
 SPEC_FIELDS = ["stroke_type", "profile", "first_cell", "last_cell", "n_cells", "n_core",
                "max_rating"]
+README = Path(__file__).resolve().parent.parent / "README.md"
 
 
 def parameters(dem, out_dir, tag, **extra):
@@ -390,6 +392,95 @@ def test_ticks_render_as_vertical_marks(run, write_dem, tmp_path):
         ink = render(tmp_path / f"t{symbol}_layout.gpkg", width=1200, dpi=300) < 200
         shares[symbol] = vertical_run_share(ink, 10)
     assert shares[1] > 0.5 > 0.2 > shares[0], shares
+
+
+# ---------------------------------------------------------------- plan-oblique recipe
+
+def readme_block(marker):
+    """The fenced code block after ``<!-- marker -->`` in the README."""
+    text = README.read_text()
+    found = re.search(r"<!-- " + re.escape(marker) + r" -->\s*```[a-z]*\n(.*?)```", text, re.S)
+    assert found, f"README has no block marked {marker}"
+    return found.group(1).strip()
+
+
+def test_plan_oblique_recipe_lines_up_other_layers(run, write_dem, tmp_path):
+    """README recipe: the south view with separation = cell size; points and lines draped on
+    the DEM and shifted up by VE (z - z_min) with the README's expressions land exactly on the
+    sketch: a point at a cell centre onto the layout vertex of that cell, a road along a row
+    onto that row's profile wherever the profile is drawn."""
+    import processing
+    from qgis.core import QgsFeature, QgsGeometry, QgsPointXY, QgsVectorLayer
+
+    z = terrain(30, 36, seed=9)
+    path = write_dem(tmp_path / "dem.tif", z, GT, 32610)
+    ve, cell = 2.0, 30.0
+    log = Log()
+    run(path, tmp_path, "po", log, VIEW=0, PROFILE_SEPARATION=cell, VERTICAL_EXAGGERATION=ve,
+        TOL_POS_PARALLEL=30.0, TOL_NEG_PARALLEL=20.0)
+    (z_min,) = [float(m.split("z_min of the layout) ")[1].rstrip(".")) for m in log.info
+                if "z_min of the layout" in m]
+    assert z_min == z.min()
+
+    def centre(r, c):
+        return GT[0] + (c + 0.5) * cell, GT[3] - (r + 0.5) * cell
+
+    points = QgsVectorLayer("Point?crs=EPSG:32610", "towns", "memory")
+    roads = QgsVectorLayer("LineString?crs=EPSG:32610", "roads", "memory")
+    cells = [(r, c) for r in range(0, 30, 3) for c in range(1, 36, 4)]
+    for r, c in cells:
+        f = QgsFeature()
+        f.setGeometry(QgsGeometry.fromPointXY(QgsPointXY(*centre(r, c))))
+        points.dataProvider().addFeatures([f])
+    road_rows = (5, 17, 26)
+    for r in road_rows:
+        f = QgsFeature()
+        f.setGeometry(QgsGeometry.fromPolylineXY([QgsPointXY(*centre(r, c)) for c in range(36)]))
+        roads.dataProvider().addFeatures([f])
+
+    shifted = {}
+    for name, layer, marker in (("points", points, "plan-oblique-points"),
+                                ("lines", roads, "plan-oblique-lines")):
+        expression = readme_block(marker).replace("VE", repr(ve)).replace("ZMIN", repr(z_min))
+        draped = processing.run("native:setzfromraster", {
+            "INPUT": layer, "RASTER": path, "BAND": 1, "NODATA": 0, "SCALE": 1,
+            "OUTPUT": "memory:"})["OUTPUT"]
+        moved = processing.run("native:geometrybyexpression", {
+            "INPUT": draped, "OUTPUT_GEOMETRY": 1 if name == "lines" else 2,
+            "WITH_Z": False, "WITH_M": False, "EXPRESSION": expression,
+            "OUTPUT": "memory:"})["OUTPUT"]
+        shifted[name] = [[(v.x(), v.y()) for v in f.geometry().vertices()]
+                         for f in moved.getFeatures()]
+
+    # Every layout vertex at a cell centre, by (profile from the front, column).
+    _, layout = features(tmp_path / "po_layout.gpkg")
+    drawn = {}
+    for attrs, pts in layout:
+        for x, y, _ in pts:
+            c = (x - GT[0]) / cell - 0.5
+            if abs(c - round(c)) < 1e-9:
+                drawn[(attrs["profile"], int(round(c)))] = y
+    n_rows = z.shape[0]
+    hits = 0
+    for (r, c), pts in zip(cells, shifted["points"]):
+        (x, y), = pts
+        mx, my = centre(r, c)
+        assert x == pytest.approx(mx)
+        assert y == pytest.approx(my + ve * (z[r, c] - z_min))
+        if (n_rows - 1 - r, c) in drawn:
+            assert drawn[(n_rows - 1 - r, c)] == pytest.approx(y)
+            hits += 1
+    assert hits >= 40, hits
+    # Each road's lifted vertices are its row's profile as drawn, wherever a stroke shows it.
+    hits = 0
+    for r, pts in zip(road_rows, shifted["lines"]):
+        assert len(pts) == 36
+        for c, (x, y) in enumerate(pts):
+            assert y == pytest.approx(centre(r, c)[1] + ve * (z[r, c] - z_min))
+            if (n_rows - 1 - r, c) in drawn:
+                assert drawn[(n_rows - 1 - r, c)] == pytest.approx(y)
+                hits += 1
+    assert hits >= 40, hits
 
 
 # ---------------------------------------------------------------- headless, real DEM
