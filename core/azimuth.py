@@ -179,11 +179,10 @@ def _corners(x, n):
     """Lower and upper neighbour indices and the upper one's weight for centre-index positions
     x (cell i's centre at i), clamped onto [0, n - 1]."""
     x = np.clip(x, 0.0, n - 1.0)
-    i0 = np.floor(x).astype(np.int64)
-    i0 = np.minimum(i0, max(n - 2, 0))
+    i0 = np.minimum(np.floor(x), max(n - 2, 0))
     w = x - i0
     i1 = np.minimum(i0 + 1, n - 1)
-    return i0, i1, w
+    return i0.astype(np.int32), i1.astype(np.int32), w  # int32: half the memory
 
 
 def resample(rot, array, valid=None):
@@ -203,7 +202,7 @@ def resample(rot, array, valid=None):
         for cols, wc in ((rot.c0, 1.0 - rot.wx), (rot.c1, rot.wx)):
             w = wr * wc
             used = w > 0
-            index = rows * n_cols + cols
+            index = rows.astype(np.int64) * n_cols + cols
             ok &= ~used | ok_flat[index]
             # Zero weights contribute nothing, not 0 * NaN: exact at cell centres.
             total += np.where(used & ok_flat[index], w * np.where(ok_flat, flat, 0.0)[index], 0.0)

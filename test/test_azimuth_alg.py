@@ -506,14 +506,24 @@ def qgis_process_sketch(qgis_process, dem, out_dir, tag, **extra):
     return answer
 
 
-def test_qgis_process_azimuths_on_a_real_dem(qgis_process, shared_data, tmp_path):
-    """Headless on the Mount St Helens DEM: azimuth 180 is the south view file for file; at 135
-    the strokes lie on the DEM, and the layout obeys the hidden-line rule in the rotated frame
-    (recomputed here from the DEM with core.azimuth, brute force)."""
+def inner_points(polyline, at=(0.01, 0.5, 0.99)):
+    """Points inside each segment of a polyline, at the given fractions of its length."""
+    a, b = polyline[:-1], polyline[1:]
+    return np.concatenate([a + f * (b - a) for f in at])
+
+
+def read_gdal(path):
     from osgeo import gdal
 
-    from terrain_sketch.core import azimuth, sketch
+    ds = gdal.Open(str(path))
+    band = ds.GetRasterBand(1)
+    z = band.ReadAsArray().astype(float)
+    if band.GetNoDataValue() is not None:
+        z[z == band.GetNoDataValue()] = np.nan
+    return z, ds.GetGeoTransform()
 
+
+def test_qgis_process_azimuth_180_is_the_south_view(qgis_process, shared_data, tmp_path):
     dem = shared_data / "real" / "msh_2_nad83.tif"
     qgis_process_sketch(qgis_process, dem, tmp_path, "south", VIEW=0)
     qgis_process_sketch(qgis_process, dem, tmp_path, "az180", VIEW=4, AZIMUTH=180)
@@ -525,35 +535,51 @@ def test_qgis_process_azimuths_on_a_real_dem(qgis_process, shared_data, tmp_path
             assert fa == fb
             np.testing.assert_array_equal(pa, pb)
 
-    qgis_process_sketch(qgis_process, dem, tmp_path, "az135", VIEW=4, AZIMUTH=135)
-    ds = gdal.Open(str(dem))
-    z = ds.GetRasterBand(1).ReadAsArray().astype(float)
-    gt = ds.GetGeoTransform()
+
+@pytest.mark.parametrize("name, az, z_factor", [
+    ("msh_2_nad83.tif", 135.0, 1.0), ("bigtujunga_crop600.tif", 30.0, 1.0),
+    ("sanfranciscos.dem", 250.0, 0.3048)])
+def test_qgis_process_rotated_views_of_real_dems(qgis_process, shared_data, tmp_path, name, az,
+                                                 z_factor):
+    """Headless on real DEMs (the San Francisco one in feet, with a nodata collar): the strokes
+    lie on the DEM, at its elevations, never on nodata cells; the layout obeys the hidden-line
+    rule in the rotated frame (the rotated grid recomputed here from the DEM with core.azimuth,
+    the envelope of the nearer profiles by brute force)."""
+    from terrain_sketch.core import azimuth, sketch
+
+    dem = shared_data / "real" / name
+    qgis_process_sketch(qgis_process, dem, tmp_path, "rot", VIEW=4, AZIMUTH=az,
+                        Z_FACTOR=z_factor)
+    z, gt = read_gdal(dem)
     x0, y1 = gt[0], gt[3]
     x1, y0 = gt[0] + z.shape[1] * gt[1], gt[3] + z.shape[0] * gt[5]
-    strokes = ogr_lines(tmp_path / "az135_strokes.gpkg")
+    strokes = ogr_lines(tmp_path / "rot_strokes.gpkg")
     assert len(strokes) > 100
+    zm = z * z_factor
     for _, pts in strokes:
         assert np.all((pts[:, 0] >= x0 - 1e-6) & (pts[:, 0] <= x1 + 1e-6))
         assert np.all((pts[:, 1] >= y0 - 1e-6) & (pts[:, 1] <= y1 + 1e-6))
-        assert np.all((pts[:, 2] >= z.min() - 1e-6) & (pts[:, 2] <= z.max() + 1e-6))
+        assert np.all((pts[:, 2] >= np.nanmin(zm) - 1e-6) & (pts[:, 2] <= np.nanmax(zm) + 1e-6))
 
-    rot = azimuth.plan(z.shape, gt, gt[1], -gt[5], 135.0)
+    rot = azimuth.plan(z.shape, gt, gt[1], -gt[5], az)
     zr, _ = azimuth.resample(rot, z)
-    zv = zr[::-1]
+    zv = zr[::-1] * z_factor
     sep = rot.cell_size / 5.0
     Y = y0 + (np.arange(zv.shape[0])[:, None] + 0.5) * sep + 3.0 * (zv - np.nanmin(zv))
-    layout = ogr_lines(tmp_path / "az135_layout.gpkg")
+    layout = ogr_lines(tmp_path / "rot_layout.gpkg")
     checked = 0
-    for attrs, pts in layout[::7]:
+    for attrs, pts in layout[::5]:
         if attrs["stroke_type"] == sketch.HORIZON:
             continue
+        # Points inside each segment of the part: at its ends the part may touch the end of a
+        # nearer profile that stops there (nodata beyond), the closure layout.py documents.
+        xy = inner_points(pts[:, :2])
         d = attrs["profile"]
-        k = (pts[:, 0] - x0) / rot.cell_size - 0.5
+        k = (xy[:, 0] - x0) / rot.cell_size - 0.5
         k0 = np.clip(np.floor(k).astype(int), 0, zv.shape[1] - 2)
         t = k - k0
-        nearer = (1 - t) * Y[:d, k0] + t * Y[:d, k0 + 1]
-        envelope = np.nanmax(np.vstack([nearer, np.full((1, len(pts)), -np.inf)]), axis=0)
-        assert np.all(pts[:, 1] >= envelope - 1e-6), attrs
-        checked += len(pts)
+        nearer = (1 - t) * Y[:d, k0] + t * Y[:d, k0 + 1]  # NaN where a segment is absent
+        envelope = np.nanmax(np.vstack([nearer, np.full((1, len(xy)), -np.inf)]), axis=0)
+        assert np.all(xy[:, 1] >= envelope - 1e-6), attrs
+        checked += len(xy)
     assert checked > 1000

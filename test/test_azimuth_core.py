@@ -338,8 +338,12 @@ def test_hidden_line_invariant_in_the_rotated_frame(shared_data, az):
     visible = hidden = 0
     for s in sample:
         for part in s.layout_parts:
-            env = envelope(s.profile, part[:, 0])
-            assert np.all(part[:, 1] >= env - 1e-6), s
+            # Inside each segment: a part may end touching the end of a nearer profile that
+            # stops there (nodata beyond: the footprint's edge), the closure of layout.py.
+            a, b = part[:-1], part[1:]
+            inner = np.concatenate([a + f * (b - a) for f in (0.01, 0.5, 0.99)])
+            env = envelope(s.profile, inner[:, 0])
+            assert np.all(inner[:, 1] >= env - 1e-6), s
         # Points along the stroke's range of its profile, away from cut points.
         lo, hi = s.first_cell + 0.5, s.last_cell + 0.5
         us = rng.uniform(lo, hi, size=60) if hi > lo else np.array([lo])
@@ -373,6 +377,17 @@ def test_rotated_horizon_runs_along_the_back_edge(shared_data):
     np.testing.assert_allclose(horizon[0].map_xyz[:, 0], x0 + col_f * a + row_f * b)
     np.testing.assert_allclose(horizon[0].map_xyz[:, 1], y0 + col_f * c + row_f * e)
     assert horizon[0].layout_parts, "the back edge is the top of the drawing somewhere"
+    # Everything else is nearer: where the horizon is drawn, no profile is drawn higher.
+    zv, x0, Y = drawn_heights(done, sketch.SketchParams())
+    h = done.grid.cell_width
+    for part in horizon[0].layout_parts:
+        a, b = part[:-1], part[1:]
+        inner = np.concatenate([a + f * (b - a) for f in (0.01, 0.5, 0.99)])
+        k = (inner[:, 0] - x0) / h - 0.5
+        k0 = np.clip(np.floor(k).astype(int), 0, zv.shape[1] - 2)
+        t = k - k0
+        every = (1 - t) * Y[:, k0] + t * Y[:, k0 + 1]
+        assert np.all(inner[:, 1] >= np.nanmax(every, axis=0) - 1e-6)
 
 
 def test_back_edge_horizon_is_the_back_profile_on_a_full_dem():
