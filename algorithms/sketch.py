@@ -81,7 +81,7 @@ class Sketch(QgsProcessingAlgorithm):
     def __init__(self):
         super().__init__()
         self._dest_ids = []
-        self._renderer = None
+        self._renderer_for = styles.sketch_renderer_for
         self._view_text = ""
 
     def tr(self, string):
@@ -288,8 +288,7 @@ class Sketch(QgsProcessingAlgorithm):
             row_rating, col_rating = raster_input.read_rating(rating_layer, dem_layer, valid,
                                                               metric, feedback)
         else:
-            steps.pushInfo(self.tr("Rating the DEM ({0} kernel)...").format(
-                rating.choose_kernel()))
+            kernel = raster_input.rating_kernel(steps)
 
             def rating_progress(fraction):
                 steps.setProgress(100.0 * fraction)
@@ -297,7 +296,8 @@ class Sketch(QgsProcessingAlgorithm):
 
             try:
                 row_rating, col_rating = rating.rate_dem(
-                    dem, valid, metric, row_spacing, col_spacing, z_factor, rating_progress)
+                    dem, valid, metric, row_spacing, col_spacing, z_factor, rating_progress,
+                    kernel=kernel)
             except Cancelled:
                 raise QgsProcessingException(self.tr("Cancelled: nothing was written.")) from None
         steps.setCurrentStep(1)
@@ -366,7 +366,7 @@ class Sketch(QgsProcessingAlgorithm):
         return outputs
 
     def postProcessAlgorithm(self, context, feedback):  # noqa: N802
-        styles.style_outputs(self._dest_ids, context, feedback, self._renderer)
+        styles.style_outputs(self._dest_ids, context, feedback, self._renderer_for)
         return {}
 
     # ------------------------------------------------------------------ helpers
@@ -443,7 +443,7 @@ class Sketch(QgsProcessingAlgorithm):
         symbol = (self.parameterAsEnum(parameters, self.NEG_PARALLEL_SYMBOL, context)
                   if parameters.get(self.NEG_PARALLEL_SYMBOL) is not None
                   else style_variants.NEG_PARALLEL_SOLID)
-        self._renderer = style_variants.renderer_factory(cueing, symbol)
+        self._renderer_for = style_variants.renderer_for(cueing, symbol)
         return cueing
 
     def _grid(self, layer, dem, valid, z_factor, info, row_spacing, col_spacing, context,

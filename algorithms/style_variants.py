@@ -112,10 +112,12 @@ def _cue(symbol, colour, cueing):
                                               depth_width_property())
 
 
-def sketch_renderer(depth_cueing=DEPTH_OFF, neg_parallel=NEG_PARALLEL_SOLID):
-    """The thesis's symbolism (styles.SYMBOLS), with the chosen variants."""
+def sketch_renderer(depth_cueing=DEPTH_OFF, neg_parallel=NEG_PARALLEL_SOLID,
+                    attribute=styles.STROKE_TYPE_FIELD):
+    """The thesis's symbolism (styles.SYMBOLS), with the chosen variants, categorised on
+    ``attribute`` (the stroke type's field as the format stored it)."""
     if depth_cueing == DEPTH_OFF and neg_parallel == NEG_PARALLEL_SOLID:
-        return styles.sketch_renderer()
+        return styles.sketch_renderer(attribute)
     categories = []
     for value, label, colour, pen in styles.SYMBOLS:
         if value == "-parallel" and neg_parallel == NEG_PARALLEL_TICKS:
@@ -126,11 +128,12 @@ def sketch_renderer(depth_cueing=DEPTH_OFF, neg_parallel=NEG_PARALLEL_SOLID):
         if depth_cueing != DEPTH_OFF:
             _cue(symbol, colour, depth_cueing)
         categories.append(QgsRendererCategory(value, symbol, label))
-    return QgsCategorizedSymbolRenderer("stroke_type", categories)
+    return QgsCategorizedSymbolRenderer(attribute, categories)
 
 
-def renderer_factory(depth_cueing=DEPTH_OFF, neg_parallel=NEG_PARALLEL_SOLID):
-    """What styles.style_outputs takes: None for the default style, else a function."""
+def renderer_for(depth_cueing=DEPTH_OFF, neg_parallel=NEG_PARALLEL_SOLID):
+    """What styles.style_outputs takes: a function of the layer making its renderer."""
     if depth_cueing == DEPTH_OFF and neg_parallel == NEG_PARALLEL_SOLID:
-        return None
-    return lambda: sketch_renderer(depth_cueing, neg_parallel)
+        return styles.sketch_renderer_for
+    return lambda layer: sketch_renderer(depth_cueing, neg_parallel,
+                                         styles.stroke_type_field(layer))

@@ -34,21 +34,40 @@ def stroke_symbol(colour, pen_style):
         "line_style": pen_style, "capstyle": "round", "joinstyle": "round"})
 
 
-def sketch_renderer():
+STROKE_TYPE_FIELD = "stroke_type"
+
+
+def sketch_renderer(attribute=STROKE_TYPE_FIELD):
     categories = [QgsRendererCategory(value, stroke_symbol(colour, pen), label)
                   for value, label, colour, pen in SYMBOLS]
-    return QgsCategorizedSymbolRenderer("stroke_type", categories)
+    return QgsCategorizedSymbolRenderer(attribute, categories)
 
 
-def apply_style(layer, renderer=None):
-    """renderer: a function returning the renderer to use (default: sketch_renderer)."""
-    layer.setRenderer((renderer or sketch_renderer)())
+def stroke_type_field(layer):
+    """The stroke type's field as the format stored it: a shapefile cuts field names to 10
+    characters ('stroke_typ'), and a renderer on the full name would draw nothing."""
+    names = layer.fields().names()
+    if STROKE_TYPE_FIELD in names:
+        return STROKE_TYPE_FIELD
+    for name in names:
+        if len(name) >= 8 and STROKE_TYPE_FIELD.startswith(name.lower()):
+            return name
+    return STROKE_TYPE_FIELD
+
+
+def sketch_renderer_for(layer):
+    return sketch_renderer(stroke_type_field(layer))
+
+
+def apply_style(layer, renderer_for=sketch_renderer_for):
+    """renderer_for(layer) makes the renderer: the sketch's unless another is given."""
+    layer.setRenderer(renderer_for(layer))
     layer.triggerRepaint()
 
 
-def save_style_with_output(layer, feedback=None, renderer=None):
+def save_style_with_output(layer, feedback=None, renderer_for=sketch_renderer_for):
     """Store the style in the output so that QGIS applies it whenever the layer is opened."""
-    apply_style(layer, renderer)
+    apply_style(layer, renderer_for)
     source = layer.source()
     path = source.split("|")[0]
     if layer.providerType() == "memory" or not os.path.isfile(path):
@@ -70,30 +89,29 @@ class StylePostProcessor(QgsProcessingLayerPostProcessorInterface):
 
     instances = []  # QGIS does not own Python post-processors: keep them alive
 
-    def __init__(self, renderer=None):
+    def __init__(self, renderer_for=sketch_renderer_for):
         super().__init__()
-        self.renderer = renderer
+        self.renderer_for = renderer_for
 
     def postProcessLayer(self, layer, context, feedback):  # noqa: N802 (QGIS's name)
         if isinstance(layer, QgsVectorLayer) and layer.isValid():
-            apply_style(layer, self.renderer)
+            apply_style(layer, self.renderer_for)
 
     @classmethod
-    def create(cls, renderer=None):
-        processor = cls(renderer)
+    def create(cls, renderer_for=sketch_renderer_for):
+        processor = cls(renderer_for)
         cls.instances.append(processor)
         return processor
 
 
-def style_outputs(dest_ids, context, feedback, renderer=None):
-    """Style each written output (by its destination id), in the file and in the GUI.
-    renderer: a function returning the renderer (default: sketch_renderer)."""
+def style_outputs(dest_ids, context, feedback, renderer_for=sketch_renderer_for):
+    """Style each written output (by its destination id), in the file and in the GUI."""
     for dest_id in dest_ids:
         if not dest_id:
             continue
         layer = QgsProcessingUtils.mapLayerFromString(dest_id, context)
         if isinstance(layer, QgsVectorLayer) and layer.isValid():
-            save_style_with_output(layer, feedback, renderer)
+            save_style_with_output(layer, feedback, renderer_for)
         if context.willLoadLayerOnCompletion(dest_id):
             context.layerToLoadOnCompletionDetails(dest_id).setPostProcessor(
-                StylePostProcessor.create(renderer))
+                StylePostProcessor.create(renderer_for))

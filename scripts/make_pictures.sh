@@ -35,8 +35,8 @@ sketch() {
         "$@" \
         --OUTPUT_STROKES="$out/${name}_strokes.gpkg" --OUTPUT_LAYOUT="$out/${name}_layout.gpkg" \
         >"$out/${name}.log" 2>&1 || { cat "$out/${name}.log" >&2; exit 1; }
-    /usr/bin/python3 scripts/render_layout.py "$repo/docs/${name}.png" \
-        "$out/${name}_layout.gpkg" --width 1200 --dpi 130 --grey
+    /usr/bin/python3 scripts/render_layout.py "$out/${name}_layout.gpkg" "$repo/docs/${name}.png" \
+        1600
 }
 
 # A corner view: from the south-west.

@@ -1,15 +1,13 @@
 #!/usr/bin/python3
-"""Render vector layers (e.g. a sketch layout) to a PNG with QGIS's own map renderer, headless.
+"""Render a sketch layout (OUTPUT_LAYOUT of terrainsketch:sketch) to a PNG with QGIS's renderer.
 
-Usage: QT_QPA_PLATFORM=offscreen /usr/bin/python3 scripts/render_layout.py OUTPUT.png LAYER
-       [LAYER ...] [--width PIXELS] [--dpi DPI] [--grey]
+Usage: /usr/bin/python3 scripts/render_layout.py LAYOUT.gpkg OUTPUT.png [WIDTH_PX]
 
-Each LAYER is a vector file (a GeoPackage written by terrainsketch:sketch carries its style, which
-QGIS applies on opening, as in the GUI); the first is drawn on top.  The picture covers the
-layers' joint extent with a small margin, on white, in the first layer's CRS.  Widths in
-millimetres follow the DPI (default 150).  Not part of the plugin: it makes the README's pictures.
+Headless (QT_QPA_PLATFORM=offscreen).  The layer is opened from the file as a user would open
+it, so the style the algorithm saved with it (the thesis's symbolism) is the one drawn; white
+background, the layer's extent with a margin, WIDTH_PX pixels wide (default 2000).  Not part of
+the plugin: it makes the pictures of ``make demo``.
 """
-import argparse
 import os
 import sys
 
@@ -19,55 +17,56 @@ from qgis.core import (  # noqa: E402
     QgsApplication,
     QgsMapRendererParallelJob,
     QgsMapSettings,
-    QgsRectangle,
     QgsVectorLayer,
 )
 from qgis.PyQt.QtCore import QSize  # noqa: E402
 from qgis.PyQt.QtGui import QColor, QImage  # noqa: E402
 
+MARGIN = 0.03  # of the extent, on every side
+DPI = 200  # the style's 0.2 mm lines are then about 1.6 px wide
 
-def main(argv):
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("output")
-    parser.add_argument("layers", nargs="+")
-    parser.add_argument("--width", type=int, default=1400)
-    parser.add_argument("--dpi", type=float, default=150.0)
-    parser.add_argument("--grey", action="store_true",
-                        help="write an 8-bit grey PNG (a third of the size; sketches are grey)")
-    args = parser.parse_args(argv[1:])
 
-    app = QgsApplication([], False)
-    app.initQgis()
-    layers = []
-    for path in args.layers:
-        layer = QgsVectorLayer(path, os.path.basename(path), "ogr")
-        if not layer.isValid():
-            sys.exit(f"cannot open {path} as a vector layer")
-        layers.append(layer)
-    extent = QgsRectangle(layers[0].extent())
-    for layer in layers[1:]:
-        extent.combineExtentWith(layer.extent())
-    extent.scale(1.03)
-    height = max(1, int(round(args.width * extent.height() / extent.width())))
+def render(layout_path, png_path, width_px=2000):
+    layer = QgsVectorLayer(layout_path, os.path.splitext(os.path.basename(layout_path))[0], "ogr")
+    if not layer.isValid():
+        raise SystemExit(f"cannot open {layout_path} as a vector layer")
+    if layer.renderer() is None or layer.renderer().type() != "categorizedSymbol":
+        print(f"warning: {layout_path} has no saved sketch style; QGIS's default is drawn",
+              file=sys.stderr)
+    extent = layer.extent()
+    if extent.isEmpty():
+        raise SystemExit(f"{layout_path} has no features to draw")
+    extent.grow(MARGIN * max(extent.width(), extent.height()))
+    height_px = max(1, round(width_px * extent.height() / extent.width()))
 
     settings = QgsMapSettings()
-    settings.setLayers(layers)
-    settings.setDestinationCrs(layers[0].crs())
-    settings.setExtent(extent)
-    settings.setOutputSize(QSize(args.width, height))
-    settings.setOutputDpi(args.dpi)
+    settings.setLayers([layer])
+    settings.setDestinationCrs(layer.crs())
     settings.setBackgroundColor(QColor(255, 255, 255))
+    settings.setOutputSize(QSize(width_px, height_px))
+    settings.setOutputDpi(DPI)
+    settings.setExtent(extent)
     job = QgsMapRendererParallelJob(settings)
     job.start()
     job.waitForFinished()
     image = job.renderedImage()
-    if args.grey:
-        image = image.convertToFormat(QImage.Format.Format_Grayscale8)
-    if not image.save(args.output, "PNG"):
-        sys.exit(f"could not write {args.output}")
-    print(f"wrote {args.output}: {image.width()} x {image.height()} pixels")
-    del job, settings, layers, layer  # before exitQgis, which would leave them dangling
-    app.exitQgis()
+    # The sketch is black, grey and white: an 8-bit grey PNG is a third of the size.
+    image = image.convertToFormat(QImage.Format.Format_Grayscale8)
+    if image.isNull() or not image.save(png_path, "PNG"):
+        raise SystemExit(f"could not write {png_path}")
+    return width_px, height_px, layer.featureCount()
+
+
+def main(argv):
+    if len(argv) not in (3, 4):
+        raise SystemExit(__doc__.split("\n\n")[1])
+    app = QgsApplication([], False)
+    app.initQgis()
+    try:
+        width, height, n = render(argv[1], argv[2], int(argv[3]) if len(argv) == 4 else 2000)
+        print(f"{argv[2]}: {width} x {height} px, {n} layout features")
+    finally:
+        app.exitQgis()
 
 
 if __name__ == "__main__":
