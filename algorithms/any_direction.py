@@ -21,6 +21,31 @@ def tr(string):
     return QCoreApplication.translate("TerrainSketch", string)
 
 
+def help_text():
+    """The sketch's help for the parameters beyond the thesis."""
+    return tr(
+        "<h3>Beyond the thesis</h3>"
+        "<p><b>View from</b> <i>Any direction</i> takes the <b>Azimuth</b> (degrees clockwise "
+        "from north, the direction the viewer looks from: 180 from the south, 225 from the "
+        "south-west). The DEM is resampled (bilinear, the same cell size, nodata outside the "
+        "DEM) onto a grid whose rows run across the line of sight, rated anew and sketched; "
+        "the strokes on the map are carried back to the DEM's coordinates, and "
+        "<i>profile</i>, <i>first_cell</i> and <i>last_cell</i> count the rotated grid's "
+        "profiles and cells. That costs one extra rating per view, kept for the session: "
+        "repeating a DEM and azimuth in a model rates it once. <i>Cell ratings</i> do not "
+        "apply and are ignored. Azimuths 0, 90, 180 and 270 are the four sides exactly.</p>"
+        "<p><b>Depth cueing</b>: strokes lighter and/or thinner with distance. Both outputs "
+        "get a field <i>depth</i>, 0 at the front profile and 1 at the back, and a style "
+        "whose stroke colour and width are data-defined from it: change the ramp in the "
+        "symbol's data-defined assistant.</p>"
+        "<p><b>Depth-dependent detail</b> s (0 = off): each type's tolerance rises with depth, "
+        "tol(d) = tol &times; (1 + s &times; depth(d)): near profiles keep their core cells, "
+        "distant ones only the main features (thesis section 3.3.1.5). The statistics report "
+        "the front's tolerance and the core cells actually kept.</p>"
+        "<p><b>Symbol of -parallel strokes</b>: a solid line (the thesis's sketches) or rows "
+        "of short vertical ticks (its appendix C.3).</p>")
+
+
 def cache_key(grid, dem, valid, metric, z_factor):
     digest = hashlib.blake2b(digest_size=20)
     digest.update(np.ascontiguousarray(np.where(valid, dem, 0.0)).tobytes())

@@ -46,14 +46,12 @@ STAT_NAMES = (("TOLERANCE", "tolerance used"), ("N_CORE", "core cells"),
               ("N_STROKE_CELLS", "cells in p-strokes"))
 
 
-def stroke_fields(with_depth=False):
+def stroke_fields():
     fields = QgsFields()
     fields.append(QgsField("stroke_type", QVariant.String, len=12))
     for name in ("profile", "first_cell", "last_cell", "n_cells", "n_core"):
         fields.append(QgsField(name, QVariant.Int))
     fields.append(QgsField("max_rating", QVariant.Double))
-    if with_depth:  # only with depth cueing, so other sketches keep SPEC 8's fields exactly
-        fields.append(QgsField("depth", QVariant.Double))
     return fields
 
 
@@ -123,16 +121,7 @@ class Sketch(QgsProcessingAlgorithm):
             "<p><b>Cell ratings</b> (optional): the output of <i>Rate cells</i> for the same "
             "DEM, so the slow rating runs once for many sketches.</p>"
             "<p><b>View from</b>: the side the viewer stands on. Profiles across the line of "
-            "sight are drawn: rows from the south or north, columns from the west or east. "
-            "<i>Any direction</i> takes the <b>Azimuth</b> (degrees clockwise from north, the "
-            "direction the viewer looks from: 180 from the south, 225 from the south-west): the "
-            "DEM is resampled (bilinear, same cell size, nodata outside the DEM) onto a grid "
-            "whose rows run across the line of sight, rated anew (one extra rating per view, "
-            "kept for the session, so repeating a DEM and azimuth in a model rates it once; "
-            "<i>Cell ratings</i> do not apply and are ignored) and sketched; the strokes on the "
-            "map are carried back to the DEM's coordinates, and <i>profile</i>, "
-            "<i>first_cell</i> and <i>last_cell</i> count the rotated grid's profiles and "
-            "cells. Azimuths 0, 90, 180 and 270 are the four sides exactly.</p>"
+            "sight are drawn: rows from the south or north, columns from the west or east.</p>"
             "<p><b>Tolerances as</b>: <i>share of cells</i> (default) sets each type's tolerance "
             "so that the given per cent of the DEM's valid cells become its core cells, which "
             "carries over between DEMs; <i>rating value</i> takes the tolerance as a rating "
@@ -157,20 +146,11 @@ class Sketch(QgsProcessingAlgorithm):
             "plan-oblique map.</p>"
             "<p><b>Draw the horizon</b>: adds the most distant profile (as far as it is "
             "visible).</p>"
-            "<p><b>Depth cueing</b>: strokes lighter and/or thinner with distance. Both outputs "
-            "get a field <i>depth</i>, 0 at the front profile and 1 at the back, and a style "
-            "whose stroke colour and width are data-defined from it: change the ramp in the "
-            "symbol's data-defined assistant.</p>"
-            "<p><b>Depth-dependent detail</b> s (0 = off): each type's tolerance rises with "
-            "depth, tol(d) = tol &times; (1 + s &times; depth(d)): near profiles keep their core "
-            "cells, distant ones only the main features (thesis section 3.3.1.5). The "
-            "statistics report the front's tolerance and the core cells actually kept.</p>"
-            "<p><b>Symbol of -parallel strokes</b>: a solid line (the thesis's sketches) or rows "
-            "of short vertical ticks (its appendix C.3).</p>"
             "<p><b>Strokes on the map</b>: the p-strokes along their rows or columns, 3-D lines "
             "in the DEM's CRS. <b>Sketch layout</b>: the vertical-oblique drawing with hidden "
             "parts clipped away, in the DEM's CRS (a UTM zone for a geographic DEM). Both are "
-            "styled with the thesis's symbolism and tagged by <i>stroke_type</i>.</p>")
+            "styled with the thesis's symbolism and tagged by <i>stroke_type</i>.</p>"
+        ) + any_direction.help_text()
 
     def initAlgorithm(self, config=None):  # noqa: N802
         self.addParameter(QgsProcessingParameterRasterLayer(
@@ -189,8 +169,7 @@ class Sketch(QgsProcessingAlgorithm):
             self.RATING, self.tr("Cell ratings from 'Rate cells' (optional)"), optional=True))
         self.addParameter(QgsProcessingParameterEnum(
             self.VIEW, self.tr("View from"),
-            options=[self.tr("South"), self.tr("West"), self.tr("North"), self.tr("East"),
-                     self.tr("Any direction (AZIMUTH)")],
+            options=[self.tr("South"), self.tr("West"), self.tr("North"), self.tr("East")],
             defaultValue=0))
         self.addParameter(QgsProcessingParameterEnum(
             self.TOLERANCE_MODE, self.tr("Tolerances as"),
@@ -239,6 +218,8 @@ class Sketch(QgsProcessingAlgorithm):
                     self.tr("{0}: {1}").format(corecells.TYPES[i], self.tr(what))))
         # Beyond the thesis (issue 6).  Optional, so that runs and models that do not name
         # them keep working (qgis_process 3.22 rejects a missing non-optional parameter).
+        view = self.parameterDefinition(self.VIEW)
+        view.setOptions(view.options() + [self.tr("Any direction (AZIMUTH)")])
         self.addParameter(QgsProcessingParameterNumber(
             self.AZIMUTH, self.tr("Azimuth of the viewer (degrees clockwise from north; "
                                   "VIEW 'Any direction')"),
@@ -273,8 +254,7 @@ class Sketch(QgsProcessingAlgorithm):
             raise QgsProcessingException(
                 self.tr("Z_FACTOR must be a number greater than 0, not {0}.").format(z_factor))
         params = self._sketch_params(parameters, context)
-        rotated = self._view_direction(parameters, context, params)  # azimuth, or None
-        cueing = self._style_options(parameters, context)
+        rotated, cueing = self._beyond_the_thesis(parameters, context, params)
 
         dem, valid, info = raster_input.read_dem(dem_layer, band, feedback)
         row_spacing, col_spacing = raster_input.spacing_in_metres(dem_layer, info, feedback)
@@ -323,7 +303,9 @@ class Sketch(QgsProcessingAlgorithm):
         self._report(result, params, steps)
 
         # Everything is computed: write both outputs in one go (no partial output on cancel).
-        fields = stroke_fields(with_depth=cueing != style_variants.DEPTH_OFF)
+        fields = stroke_fields()
+        if cueing != style_variants.DEPTH_OFF:
+            style_variants.add_depth_field(fields)
         sink, strokes_id = self.parameterAsSink(
             parameters, self.OUTPUT_STROKES, context, fields, QgsWkbTypes.Type.LineStringZ,
             dem_layer.crs())
@@ -396,13 +378,8 @@ class Sketch(QgsProcessingAlgorithm):
             if not math.isfinite(value) or value < 0:
                 raise QgsProcessingException(
                     self.tr("{0} must be 0 or more, not {1}.").format(name, value))
-        depth_detail = self._optional_double(parameters, self.DEPTH_DETAIL, context, 0.0)
-        if not math.isfinite(depth_detail) or depth_detail < 0:
-            raise QgsProcessingException(
-                self.tr("DEPTH_DETAIL must be 0 or more, not {0}.").format(depth_detail))
         return sketch.SketchParams(
             view=self.parameterAsEnum(parameters, self.VIEW, context),
-            depth_detail=depth_detail,
             tolerance_mode=mode, draw=tuple(draw), tolerances=tuple(tolerances),
             extend_left=tuple(left), extend_right=tuple(right),
             vertical_exaggeration=self.parameterAsDouble(
@@ -412,6 +389,17 @@ class Sketch(QgsProcessingAlgorithm):
             simplify_method=self.parameterAsEnum(parameters, self.SIMPLIFY_METHOD, context),
             simplify_tolerance=self.parameterAsDouble(
                 parameters, self.SIMPLIFY_TOLERANCE, context))
+
+    def _beyond_the_thesis(self, parameters, context, params):
+        """Issue 6's parameters: (azimuth of a rotated view or None, depth cueing option);
+        sets params' view for a cardinal azimuth and its depth-dependent detail, and the
+        outputs' style."""
+        params.depth_detail = self._optional_double(parameters, self.DEPTH_DETAIL, context, 0.0)
+        if not math.isfinite(params.depth_detail) or params.depth_detail < 0:
+            raise QgsProcessingException(self.tr(
+                "DEPTH_DETAIL must be 0 or more, not {0}.").format(params.depth_detail))
+        return (self._view_direction(parameters, context, params),
+                self._style_options(parameters, context))
 
     def _optional_double(self, parameters, name, context, default):
         if parameters.get(name) is None:

@@ -14,6 +14,7 @@ line, so they stay upright in the layout.
 from qgis.core import (
     QgsCategorizedSymbolRenderer,
     QgsColorRampTransformer,
+    QgsField,
     QgsGradientColorRamp,
     QgsLineSymbol,
     QgsMarkerLineSymbolLayer,
@@ -35,6 +36,15 @@ FAR_TO_WHITE = 0.75  # at depth 1 a stroke's colour is this far towards white
 NEAR_WIDTH_MM, FAR_WIDTH_MM = 0.3, 0.1
 TICK_INTERVAL_MM = "0.8"
 TICK_LENGTH_MM = "1.2"
+
+
+def add_depth_field(fields):
+    """Append the field ``depth`` (a double, typed like max_rating whatever the QGIS version's
+    type system) to the stroke fields; only with depth cueing, so that other sketches keep the
+    fields of SPEC section 8 exactly."""
+    depth = QgsField(fields.field("max_rating"))
+    depth.setName(DEPTH_FIELD)
+    fields.append(depth)
 
 
 def _property_key(name):

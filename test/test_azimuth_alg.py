@@ -108,6 +108,22 @@ def same_outputs(dir_a, tag_a, dir_b, tag_b):
 
 # ---------------------------------------------------------------- any azimuth
 
+def test_new_parameters_are_optional_with_defaults_that_keep_the_thesis(terrain_sketch_provider):
+    from qgis.core import QgsProcessingParameterDefinition
+
+    alg = terrain_sketch_provider.algorithm("sketch")
+    assert len(alg.parameterDefinition("VIEW").options()) == 5
+    expected = {"AZIMUTH": 180.0, "DEPTH_CUEING": 0, "DEPTH_DETAIL": 0.0,
+                "NEG_PARALLEL_SYMBOL": 0}
+    names = [p.name() for p in alg.parameterDefinitions()]
+    for name, default in expected.items():
+        definition = alg.parameterDefinition(name)
+        assert definition.defaultValue() == default, name
+        assert definition.flags() & QgsProcessingParameterDefinition.Flag.FlagOptional, name
+    # Added after everything else, so the dialog and positional users see the thesis's first.
+    assert names[-4:] == list(expected)
+
+
 def test_azimuth_180_is_the_south_view_exactly(run, dem, tmp_path):
     path, _ = dem
     run(path, tmp_path, "south", VIEW=0)

@@ -528,6 +528,8 @@ def test_parameters_and_defaults_are_specs(terrain_sketch_provider):
     """SPEC section 8: the parameter names, and defaults from tables 4.2 and 4.3."""
     alg = terrain_sketch_provider.algorithm("sketch")
     names = {p.name() for p in alg.parameterDefinitions()}
+    # Issue 6's optional parameters beyond SPEC 8 (the issue wins): test_azimuth_alg.py.
+    names -= {"AZIMUTH", "DEPTH_CUEING", "DEPTH_DETAIL", "NEG_PARALLEL_SYMBOL"}
     assert names == set(defaults("d", "s", "l"))
     for name, value in defaults("d", "s", "l").items():
         if name in ("INPUT", "RATING", "OUTPUT_STROKES", "OUTPUT_LAYOUT"):
