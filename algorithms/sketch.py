@@ -34,9 +34,9 @@ from qgis.core import (
 from qgis.PyQt.QtCore import QCoreApplication, QVariant
 from qgis.PyQt.QtGui import QIcon
 
-from ..core import corecells, rating, sketch, views
+from ..core import azimuth, corecells, rating, sketch, views
 from ..core.errors import Cancelled
-from . import raster_input, styles
+from . import any_direction, raster_input, style_variants, styles
 from .rate_cells import ICON_PATH
 
 TYPE_LABELS = ("+parallel (silhouettes)", "+orthogonal (ridges and spurs)",
@@ -70,10 +70,17 @@ class Sketch(QgsProcessingAlgorithm):
     HORIZON = "HORIZON"
     OUTPUT_STROKES = "OUTPUT_STROKES"
     OUTPUT_LAYOUT = "OUTPUT_LAYOUT"
+    AZIMUTH = "AZIMUTH"
+    DEPTH_CUEING = "DEPTH_CUEING"
+    DEPTH_DETAIL = "DEPTH_DETAIL"
+    NEG_PARALLEL_SYMBOL = "NEG_PARALLEL_SYMBOL"
+    ANY_DIRECTION = 4  # VIEW option: from AZIMUTH
 
     def __init__(self):
         super().__init__()
         self._dest_ids = []
+        self._renderer_for = styles.sketch_renderer_for
+        self._view_text = ""
 
     def tr(self, string):
         return QCoreApplication.translate("Sketch", string)
@@ -142,7 +149,8 @@ class Sketch(QgsProcessingAlgorithm):
             "<p><b>Strokes on the map</b>: the p-strokes along their rows or columns, 3-D lines "
             "in the DEM's CRS. <b>Sketch layout</b>: the vertical-oblique drawing with hidden "
             "parts clipped away, in the DEM's CRS (a UTM zone for a geographic DEM). Both are "
-            "styled with the thesis's symbolism and tagged by <i>stroke_type</i>.</p>")
+            "styled with the thesis's symbolism and tagged by <i>stroke_type</i>.</p>"
+        ) + any_direction.help_text()
 
     def initAlgorithm(self, config=None):  # noqa: N802
         self.addParameter(QgsProcessingParameterRasterLayer(
@@ -208,6 +216,29 @@ class Sketch(QgsProcessingAlgorithm):
                 self.addOutput(QgsProcessingOutputNumber(
                     "{0}_{1}".format(stat, key),
                     self.tr("{0}: {1}").format(corecells.TYPES[i], self.tr(what))))
+        # Beyond the thesis (issue 6).  Optional, so that runs and models that do not name
+        # them keep working (qgis_process 3.22 rejects a missing non-optional parameter).
+        view = self.parameterDefinition(self.VIEW)
+        view.setOptions(view.options() + [self.tr("Any direction (AZIMUTH)")])
+        self.addParameter(QgsProcessingParameterNumber(
+            self.AZIMUTH, self.tr("Azimuth of the viewer (degrees clockwise from north; "
+                                  "VIEW 'Any direction')"),
+            type=QgsProcessingParameterNumber.Type.Double, defaultValue=180.0, minValue=0.0,
+            maxValue=360.0, optional=True))
+        self.addParameter(QgsProcessingParameterEnum(
+            self.DEPTH_CUEING, self.tr("Depth cueing (adds the field 'depth')"),
+            options=[self.tr("Off"), self.tr("Lighter and thinner with distance"),
+                     self.tr("Lighter with distance"), self.tr("Thinner with distance")],
+            defaultValue=0, optional=True))
+        self.addParameter(QgsProcessingParameterNumber(
+            self.DEPTH_DETAIL, self.tr("Depth-dependent detail: tolerance at the back is "
+                                       "(1 + this) times the front's (0 = off)"),
+            type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0,
+            optional=True))
+        self.addParameter(QgsProcessingParameterEnum(
+            self.NEG_PARALLEL_SYMBOL, self.tr("Symbol of -parallel strokes"),
+            options=[self.tr("Solid line"), self.tr("Short vertical ticks (appendix C.3)")],
+            defaultValue=0, optional=True))
 
     # ------------------------------------------------------------------ processing
 
@@ -223,11 +254,17 @@ class Sketch(QgsProcessingAlgorithm):
             raise QgsProcessingException(
                 self.tr("Z_FACTOR must be a number greater than 0, not {0}.").format(z_factor))
         params = self._sketch_params(parameters, context)
+        rotated, cueing = self._beyond_the_thesis(parameters, context, params)
 
         dem, valid, info = raster_input.read_dem(dem_layer, band, feedback)
         row_spacing, col_spacing = raster_input.spacing_in_metres(dem_layer, info, feedback)
         rating_layer = self.parameterAsRasterLayer(parameters, self.RATING, context)
-        if rating_layer is not None:
+        if rotated is not None:
+            if rating_layer is not None:
+                feedback.pushWarning(self.tr(
+                    "RATING does not apply to a view from azimuth {0:g}: the DEM is resampled "
+                    "across that line of sight and rated anew; RATING is ignored.").format(rotated))
+        elif rating_layer is not None:
             row_rating, col_rating = raster_input.read_rating(rating_layer, dem_layer, valid,
                                                               metric, feedback)
         else:
@@ -253,7 +290,11 @@ class Sketch(QgsProcessingAlgorithm):
             return not steps.isCanceled()
 
         try:
-            result = sketch.sketch(grid, row_rating, col_rating, params, sketch_progress)
+            if rotated is not None:
+                result = any_direction.sketch(grid, dem, valid, metric, z_factor, params,
+                                              rotated, steps)
+            else:
+                result = sketch.sketch(grid, row_rating, col_rating, params, sketch_progress)
         except Cancelled:
             raise QgsProcessingException(self.tr("Cancelled: nothing was written.")) from None
         if steps.isCanceled():
@@ -263,6 +304,8 @@ class Sketch(QgsProcessingAlgorithm):
 
         # Everything is computed: write both outputs in one go (no partial output on cancel).
         fields = stroke_fields()
+        if cueing != style_variants.DEPTH_OFF:
+            style_variants.add_depth_field(fields)
         sink, strokes_id = self.parameterAsSink(
             parameters, self.OUTPUT_STROKES, context, fields, QgsWkbTypes.Type.LineStringZ,
             dem_layer.crs())
@@ -278,6 +321,8 @@ class Sketch(QgsProcessingAlgorithm):
             attributes = [stroke.stroke_type, stroke.profile, stroke.first_cell,
                           stroke.last_cell, stroke.n_cells, stroke.n_core,
                           None if stroke.stroke_type == sketch.HORIZON else stroke.max_rating]
+            if cueing != style_variants.DEPTH_OFF:
+                attributes.append(stroke.depth)
             feature = QgsFeature(fields)
             feature.setAttributes(attributes)
             xyz = stroke.map_xyz
@@ -303,7 +348,7 @@ class Sketch(QgsProcessingAlgorithm):
         return outputs
 
     def postProcessAlgorithm(self, context, feedback):  # noqa: N802
-        styles.style_outputs(self._dest_ids, context, feedback)
+        styles.style_outputs(self._dest_ids, context, feedback, self._renderer_for)
         return {}
 
     # ------------------------------------------------------------------ helpers
@@ -345,6 +390,50 @@ class Sketch(QgsProcessingAlgorithm):
             simplify_tolerance=self.parameterAsDouble(
                 parameters, self.SIMPLIFY_TOLERANCE, context))
 
+    def _beyond_the_thesis(self, parameters, context, params):
+        """Issue 6's parameters: (azimuth of a rotated view or None, depth cueing option);
+        sets params' view for a cardinal azimuth and its depth-dependent detail, and the
+        outputs' style."""
+        params.depth_detail = self._optional_double(parameters, self.DEPTH_DETAIL, context, 0.0)
+        if not math.isfinite(params.depth_detail) or params.depth_detail < 0:
+            raise QgsProcessingException(self.tr(
+                "DEPTH_DETAIL must be 0 or more, not {0}.").format(params.depth_detail))
+        return (self._view_direction(parameters, context, params),
+                self._style_options(parameters, context))
+
+    def _optional_double(self, parameters, name, context, default):
+        if parameters.get(name) is None:
+            return default
+        return self.parameterAsDouble(parameters, name, context)
+
+    def _view_direction(self, parameters, context, params):
+        """The azimuth of a rotated view, or None for the four sides (a cardinal AZIMUTH with
+        VIEW 4 becomes that side's view: no resampling, and RATING applies)."""
+        self._view_text = ""
+        if params.view != self.ANY_DIRECTION:
+            return None
+        value = self._optional_double(parameters, self.AZIMUTH, context, 180.0)
+        if not (math.isfinite(value) and 0.0 <= value <= 360.0):
+            raise QgsProcessingException(self.tr(
+                "AZIMUTH must be between 0 and 360 degrees (clockwise from north, the direction "
+                "the viewer looks from), not {0}.").format(value))
+        side = azimuth.cardinal_view(value)
+        if side is not None:
+            params.view = side
+            return None
+        self._view_text = self.tr("View from azimuth {0:g} degrees").format(value)
+        params.view = views.SOUTH  # of the rotated grid
+        return azimuth.normalise(value)
+
+    def _style_options(self, parameters, context):
+        cueing = (self.parameterAsEnum(parameters, self.DEPTH_CUEING, context)
+                  if parameters.get(self.DEPTH_CUEING) is not None else style_variants.DEPTH_OFF)
+        symbol = (self.parameterAsEnum(parameters, self.NEG_PARALLEL_SYMBOL, context)
+                  if parameters.get(self.NEG_PARALLEL_SYMBOL) is not None
+                  else style_variants.NEG_PARALLEL_SOLID)
+        self._renderer_for = style_variants.renderer_for(cueing, symbol)
+        return cueing
+
     def _grid(self, layer, dem, valid, z_factor, info, row_spacing, col_spacing, context,
               feedback):
         """The core's Grid and the layout's CRS: the DEM's own, or a UTM zone if geographic."""
@@ -372,8 +461,11 @@ class Sketch(QgsProcessingAlgorithm):
                            cell_height=info.y_res, height_scale=1.0 / metres), crs
 
     def _report(self, result, params, feedback):
-        feedback.pushInfo(self.tr("View from the {0}; profile separation {1:g} map units.")
-                          .format(views.VIEW_NAMES[params.view], result.separation))
+        view_text = self._view_text or self.tr("View from the {0}").format(
+            views.VIEW_NAMES[params.view])
+        feedback.pushInfo(self.tr("{0}; profile separation {1:g} map units; lowest elevation "
+                                  "(z_min of the layout) {2:g}.")
+                          .format(view_text, result.separation, result.z_min))
         for s in result.stats:
             if not s.drawn:
                 feedback.pushInfo(self.tr("{0}: not drawn.").format(s.stroke_type))

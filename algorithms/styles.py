@@ -55,14 +55,19 @@ def stroke_type_field(layer):
     return STROKE_TYPE_FIELD
 
 
-def apply_style(layer):
-    layer.setRenderer(sketch_renderer(stroke_type_field(layer)))
+def sketch_renderer_for(layer):
+    return sketch_renderer(stroke_type_field(layer))
+
+
+def apply_style(layer, renderer_for=sketch_renderer_for):
+    """renderer_for(layer) makes the renderer: the sketch's unless another is given."""
+    layer.setRenderer(renderer_for(layer))
     layer.triggerRepaint()
 
 
-def save_style_with_output(layer, feedback=None):
+def save_style_with_output(layer, feedback=None, renderer_for=sketch_renderer_for):
     """Store the style in the output so that QGIS applies it whenever the layer is opened."""
-    apply_style(layer)
+    apply_style(layer, renderer_for)
     source = layer.source()
     path = source.split("|")[0]
     if layer.providerType() == "memory" or not os.path.isfile(path):
@@ -84,25 +89,29 @@ class StylePostProcessor(QgsProcessingLayerPostProcessorInterface):
 
     instances = []  # QGIS does not own Python post-processors: keep them alive
 
+    def __init__(self, renderer_for=sketch_renderer_for):
+        super().__init__()
+        self.renderer_for = renderer_for
+
     def postProcessLayer(self, layer, context, feedback):  # noqa: N802 (QGIS's name)
         if isinstance(layer, QgsVectorLayer) and layer.isValid():
-            apply_style(layer)
+            apply_style(layer, self.renderer_for)
 
     @classmethod
-    def create(cls):
-        processor = cls()
+    def create(cls, renderer_for=sketch_renderer_for):
+        processor = cls(renderer_for)
         cls.instances.append(processor)
         return processor
 
 
-def style_outputs(dest_ids, context, feedback):
+def style_outputs(dest_ids, context, feedback, renderer_for=sketch_renderer_for):
     """Style each written output (by its destination id), in the file and in the GUI."""
     for dest_id in dest_ids:
         if not dest_id:
             continue
         layer = QgsProcessingUtils.mapLayerFromString(dest_id, context)
         if isinstance(layer, QgsVectorLayer) and layer.isValid():
-            save_style_with_output(layer, feedback)
+            save_style_with_output(layer, feedback, renderer_for)
         if context.willLoadLayerOnCompletion(dest_id):
             context.layerToLoadOnCompletionDetails(dest_id).setPostProcessor(
-                StylePostProcessor.create())
+                StylePostProcessor.create(renderer_for))
