@@ -35,6 +35,7 @@ VIEW = "VIEW"
 TOLERANCE_MODE = "TOLERANCE_MODE"
 VERTICAL_EXAGGERATION = "VERTICAL_EXAGGERATION"
 PROFILE_SEPARATION = "PROFILE_SEPARATION"
+DEPTH_DETAIL = "DEPTH_DETAIL"
 
 TYPE_LABELS = ("+parallel (silhouettes)", "+orthogonal (ridges and spurs)",
                "-orthogonal (valleys)", "-parallel (valleys behind silhouettes)")
@@ -123,6 +124,25 @@ def add_layout_parameters(alg):
     alg.addParameter(QgsProcessingParameterNumber(
         PROFILE_SEPARATION, tr("Profile separation (map units, 0 = automatic)"),
         type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0))
+
+
+def add_depth_detail_parameter(alg):
+    """DEPTH_DETAIL (beyond the thesis): it changes which cells are core cells, so the sketch
+    and corecells share it.  Optional: runs that do not name it get the thesis's sketch."""
+    alg.addParameter(QgsProcessingParameterNumber(
+        DEPTH_DETAIL, tr("Depth-dependent detail: tolerance at the back is "
+                         "(1 + this) times the front's (0 = off)"),
+        type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0,
+        optional=True))
+
+
+def read_depth_detail(alg, parameters, context):
+    if parameters.get(DEPTH_DETAIL) is None:
+        return 0.0
+    value = alg.parameterAsDouble(parameters, DEPTH_DETAIL, context)
+    if not math.isfinite(value) or value < 0:
+        raise QgsProcessingException(tr("DEPTH_DETAIL must be 0 or more, not {0}.").format(value))
+    return value
 
 
 # ---------------------------------------------------------------------------- help texts

@@ -66,8 +66,13 @@ class CoreCells(TerrainSketchAlgorithm):
             + common.help_dem() + common.help_metric() + common.help_rating()
             + common.help_view() + common.help_tolerances() + common.help_draw()
             + self.tr(
+            "<p><b>Depth-dependent detail</b> s (optional, 0 = off, as in the sketch): each "
+            "type's tolerance rises with depth, tol(d) = tol &times; (1 + s &times; depth(d)), "
+            "depth 0 at the front profile and 1 at the back, so distant profiles keep only "
+            "their main features; the tolerances reported are the front's.</p>"
             "<p>The extension rules of the sketch do not change which cells are core cells, so "
-            "they are not asked here.</p>"
+            "they are not asked here; nor is the sketch's <i>any direction</i> view, whose "
+            "core cells lie on a resampled grid, not on the DEM's cells.</p>"
             "<p><b>Core cells</b>: the output, points at the cell centres in the DEM's CRS, "
             "with <i>stroke_type</i> ('+parallel', '+orthogonal', '-orthogonal', "
             "'-parallel'), <i>profile</i> and <i>cell</i> (the cell's place in the view: "
@@ -81,6 +86,7 @@ class CoreCells(TerrainSketchAlgorithm):
     def initAlgorithm(self, config=None):  # noqa: N802
         common.add_dem_parameters(self)
         common.add_core_cell_parameters(self, extensions=False)
+        common.add_depth_detail_parameter(self)
         self.addParameter(QgsProcessingParameterFeatureSink(
             self.OUTPUT, self.tr("Core cells"), QgsProcessing.SourceType.TypeVectorPoint))
         for i, key in enumerate(corecells.TYPE_KEYS):
@@ -92,12 +98,13 @@ class CoreCells(TerrainSketchAlgorithm):
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         dem_parameters = common.read_dem_parameters(self, parameters, context)
         choices = common.read_core_cell_choices(self, parameters, context, extensions=False)
+        depth_detail = common.read_depth_detail(self, parameters, context)
         dem_input = common.load_dem(*dem_parameters, feedback)
         common.read_ratings(self, parameters, context, dem_input, feedback, (0.0, 90.0))
         self.check_cancelled(feedback)
         grid, _ = common.grid_of(dem_input, context, feedback)
         found = corecell_points.core_cells(grid, dem_input.row_rating, dem_input.col_rating,
-                                           choices.sketch_params())
+                                           choices.sketch_params(depth_detail=depth_detail))
         n_valid = int(dem_input.valid.sum())
         feedback.pushInfo(self.tr("View from the {0}.").format(views.VIEW_NAMES[choices.view]))
         for cells in found:

@@ -168,11 +168,7 @@ class Sketch(QgsProcessingAlgorithm):
             options=[self.tr("Off"), self.tr("Lighter and thinner with distance"),
                      self.tr("Lighter with distance"), self.tr("Thinner with distance")],
             defaultValue=0, optional=True))
-        self.addParameter(QgsProcessingParameterNumber(
-            self.DEPTH_DETAIL, self.tr("Depth-dependent detail: tolerance at the back is "
-                                       "(1 + this) times the front's (0 = off)"),
-            type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0,
-            optional=True))
+        common.add_depth_detail_parameter(self)  # shared with corecells: it moves core cells
         self.addParameter(QgsProcessingParameterEnum(
             self.NEG_PARALLEL_SYMBOL, self.tr("Symbol of -parallel strokes"),
             options=[self.tr("Solid line"), self.tr("Short vertical ticks (appendix C.3)")],
@@ -306,10 +302,7 @@ class Sketch(QgsProcessingAlgorithm):
         """Issue 6's parameters: (azimuth of a rotated view or None, depth cueing option);
         sets params' view for a cardinal azimuth and its depth-dependent detail, and the
         outputs' style."""
-        params.depth_detail = self._optional_double(parameters, self.DEPTH_DETAIL, context, 0.0)
-        if not math.isfinite(params.depth_detail) or params.depth_detail < 0:
-            raise QgsProcessingException(self.tr(
-                "DEPTH_DETAIL must be 0 or more, not {0}.").format(params.depth_detail))
+        params.depth_detail = common.read_depth_detail(self, parameters, context)
         return (self._view_direction(parameters, context, params),
                 self._style_options(parameters, context))
 

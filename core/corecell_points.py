@@ -1,14 +1,15 @@
 """Core cells as points on the map (thesis figure 4.3), one point per cell and stroke type.
 
 The tolerances and masks are the sketch's own (``core.sketch.resolve_tolerances`` and
-``core.corecells.core_mask`` on the same view grids), so the points of a type are exactly the
-core cells the sketch counts in its N_CORE statistic.
+``core.depth.core_mask``, the tolerance raised with depth when params.depth_detail > 0, on the
+same view grids), so the points of a type are exactly the core cells the sketch counts in its
+N_CORE statistic.
 """
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import corecells, sketch, views
+from . import corecells, depth, sketch, views
 
 
 @dataclass
@@ -34,13 +35,15 @@ def core_cells(grid, row_rating, col_rating, params):
     orthogonal, parallel = views.orthogonal_and_parallel(row_rating, col_rating, view)
     z_view = views.to_view(grid.z, view)
     tolerances = sketch.resolve_tolerances(orthogonal, parallel, params)
+    profile_depth = depth.profile_depth(np.isfinite(z_view))
     x0, a, b, y0, c, e = grid.geotransform
     out = []
     for i, name in enumerate(corecells.TYPES):
         if not params.draw[i]:
             continue
         rating = parallel if corecells.USES_PARALLEL[i] else orthogonal
-        mask = corecells.core_mask(rating, corecells.SIGNS[i], tolerances[i])
+        mask = depth.core_mask(rating, corecells.SIGNS[i], tolerances[i], profile_depth,
+                               params.depth_detail)
         d, k = np.nonzero(mask)
         col_f, row_f = views.grid_position(view, grid.z.shape, d, k + 0.5)
         out.append(CoreCells(

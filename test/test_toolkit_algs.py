@@ -133,6 +133,8 @@ HELP_WORDS = {
     "LAYERS": "Other layers", "WIDTH": "Page width", "HEIGHT": "Page height",
     "MARGIN": "Margin", "DPI": "Resolution", "OUTPUT_PNG": "PNG file",
     "OUTPUT_SVG": "SVG file", "OUTPUT_PDF": "PDF file",
+    "AZIMUTH": "Azimuth", "DEPTH_DETAIL": "Depth-dependent detail",
+    "NEG_PARALLEL_SYMBOL": "Symbol of -parallel strokes", "DEPTH_CUEING": "Depth cueing",
 }
 
 
@@ -169,12 +171,21 @@ def test_shared_parameters_agree_with_the_sketch(terrain_sketch_provider):
                 getattr(p, "dataType", lambda: None)())
 
     reference = {p.name(): describe(p) for p in sketch.parameterDefinitions()}
-    shared = {"corecells": 23 - 8, "toleranceguide": 6, "profiles": 6, "comparemethods": 23}
+    # the sketch's VIEW adds "any direction" (a resampled grid) after the four sides; the
+    # toolkit offers the four sides, with the same labels and default
+    sketch_view = sketch.parameterDefinition("VIEW")
+    assert len(sketch_view.options()) >= 4
+    shared = {"corecells": 23 - 8 + 1, "toleranceguide": 6, "profiles": 6,
+              "comparemethods": 23}
     for name, expected in shared.items():
         alg = terrain_sketch_provider.algorithm(name)
         common = [p for p in alg.parameterDefinitions() if p.name() in reference]
         assert len(common) == expected, (name, [p.name() for p in common])
         for p in common:
+            if p.name() == "VIEW":
+                assert p.options() == sketch_view.options()[:4]
+                assert describe(p)[:4] == reference["VIEW"][:4]
+                continue
             assert describe(p) == reference[p.name()], (name, p.name())
     corecells = terrain_sketch_provider.algorithm("corecells")
     names = [p.name() for p in corecells.parameterDefinitions()]
@@ -186,12 +197,15 @@ def test_shared_parameters_agree_with_the_sketch(terrain_sketch_provider):
 # ------------------------------------------------------------------------------ corecells
 
 
-@pytest.mark.parametrize("view, mode, tolerances", [
-    (SOUTH, 0, th.THESIS_SHARES), (WEST, 0, (4.0, 0.5, 2.0, 1.0)),
-    (EAST, 1, (20000.0, 90000.0, 70000.0, 50000.0))])
+@pytest.mark.parametrize("view, mode, tolerances, depth_detail", [
+    (SOUTH, 0, th.THESIS_SHARES, None), (WEST, 0, (4.0, 0.5, 2.0, 1.0), 0.0),
+    (EAST, 1, (20000.0, 90000.0, 70000.0, 50000.0), None),
+    (NORTH, 0, th.THESIS_SHARES, 2.0)])
 def test_corecells_counts_equal_the_sketch_statistics(run, bt, tmp_path, view, mode,
-                                                      tolerances):
+                                                      tolerances, depth_detail):
     overrides = {"VIEW": view, "TOLERANCE_MODE": mode}
+    if depth_detail is not None:  # optional in both: left out means 0
+        overrides["DEPTH_DETAIL"] = depth_detail
     overrides.update({"TOL_" + k: t for k, t in zip(th.KEYS, tolerances)})
     sketch = run("sketch", th.sketch_params(bt, tmp_path / "s.gpkg", tmp_path / "l.gpkg",
                                             **overrides))
@@ -204,6 +218,8 @@ def test_corecells_counts_equal_the_sketch_statistics(run, bt, tmp_path, view, m
         assert counted[stroke_type] == sketch["N_CORE_" + key] > 0, stroke_type
         assert cells["N_CORE_" + key] == sketch["N_CORE_" + key]
         assert cells["TOLERANCE_" + key] == sketch["TOLERANCE_" + key]
+    if depth_detail:  # the raised tolerance keeps fewer cells than the share asked for
+        assert sketch["N_CORE_POS_PARALLEL"] < round(0.025 * 120 * 100)
 
 
 def test_corecells_points_are_cell_centres_with_their_ratings(run, bt, tmp_path, ratings):
