@@ -251,7 +251,7 @@ class CompareMethods(TerrainSketchAlgorithm):
                 if stroke_type == compare.TOTAL:
                     cells.append("{0} ({1:.1f} %)".format(row.n_core, row.core_share))
                 else:
-                    cells.append(self.tr("{0:.4g} {1}: {2} ({3:.2f} %)").format(
+                    cells.append(self.tr("{0:.6g} {1}: {2} ({3:.2f} %)").format(
                         row.tolerance, UNITS[metric], row.n_core, row.core_share))
             if stroke_type == compare.TOTAL:
                 totals.add(len(table_rows))
