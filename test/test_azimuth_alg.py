@@ -269,6 +269,14 @@ def test_depth_dependent_detail_keeps_fewer_core_cells(run, dem, tmp_path):
 _KEEP = []  # layers whose renderers a test holds: sip deletes a renderer with its layer
 
 
+@pytest.fixture(autouse=True)
+def _release_layers():
+    """Layers opened by a test go while QGIS is still up: one left for the interpreter's
+    exit is destroyed after QgsApplication and crashes the process (exit code 139)."""
+    yield
+    _KEEP.clear()
+
+
 def saved_renderer(path):
     from qgis.core import QgsVectorLayer
 
