@@ -1,6 +1,6 @@
 # Terrain Sketch: set-up and run targets for a Debian 12 machine.
 #
-#   make demo    install what is missing, make a sample DEM and rate it with qgis_process
+#   make demo    install what is missing, sketch a sample DEM headless (qgis_process) and render PNGs
 #   make test    install what is missing, run the test suite (pytest, headless) on the host's
 #                QGIS 3.22, then the QGIS-facing tests on QGIS 3.40 LTR in a Debian trixie
 #                chroot (scripts/qgis340_chroot.sh; built once into /var/cache/terrain-sketch,
@@ -28,10 +28,12 @@ export QT_QPA_PLATFORM ?= offscreen
 all: help
 
 help:
-	@echo "make demo   - rate a sample DEM headless with qgis_process (outputs in build/demo/)"
+	@echo "make demo   - sketch a sample DEM from the south and west headless, with PNGs (build/demo/)"
 	@echo "make test   - run the tests (QGIS 3.22 here, then 3.40 LTR in a trixie chroot)"
 	@echo "make test-qgis340 - only the QGIS 3.40 LTR part"
 	@echo "make bench  - run the rating benchmark"
+	@echo "make package - the plugin zip for QGIS's Install from ZIP (in dist/)"
+	@echo "make gallery - remake the README's pictures (docs/gallery/) from the sample DEM"
 	@echo "make clean  - remove build/ and .venv/"
 
 deps:
@@ -83,3 +85,13 @@ bench: $(BENCH_STAMP)
 
 clean:
 	rm -rf build $(VENV) .pytest_cache .hypothesis
+
+# The cartographer's toolkit (issue 4): the plugin zip and the README's gallery.
+.PHONY: package gallery
+DIST_DIR ?= dist
+
+package:
+	$(SYSTEM_PYTHON) scripts/package.py --dist $(DIST_DIR)
+
+gallery: deps
+	bash scripts/gallery.sh

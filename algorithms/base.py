@@ -1,4 +1,6 @@
-"""The base class of every Terrain Sketch algorithm: parameter checks before anything runs.
+"""The base class of every Terrain Sketch algorithm: the provider's group, an icon, tr(),
+createInstance; parameter checks before anything runs; inputs left as they were; outputs
+written whole or not at all.
 
 QGIS's own checks answer "Incorrect parameter value for X" or "Could not load source layer";
 these say which parameter is wrong, why, and what to do, for every algorithm that derives from
@@ -13,6 +15,11 @@ Input rasters are opened here (QGIS keeps them in the context for processAlgorit
 GDAL writing NAME.aux.xml beside them (see ``raster_input.no_new_sidecars``); qgis_process
 opens them before us, so they are closed when the algorithm ends and what closing wrote is
 undone (``raster_input.release_inputs``).
+
+Feature sinks asked for with ``parameterAsSink`` during processAlgorithm are staged
+(``outputs.StagedSinks``): written under a temporary name and renamed over their destinations
+only when processAlgorithm returns, so a cancel or an error leaves no partial output and an
+existing one untouched.
 """
 import functools
 import math
@@ -30,8 +37,11 @@ from qgis.core import (
     QgsProcessingUtils,
 )
 from qgis.PyQt.QtCore import QCoreApplication
+from qgis.PyQt.QtGui import QIcon
 
 from . import outputs, raster_input
+
+ICONS = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons")
 
 
 def tr(string):
@@ -56,8 +66,47 @@ def _number(value):
 
 
 class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
+    """Subclasses set ICON (a file in icons/) and implement name, displayName, help, ..."""
+
+    ICON = "terrain_sketch.svg"
     # What each raster parameter should be, for messages ("Give a ... raster").
     RASTER_KINDS = {"RATING": "rating raster (the output of 'Rate cells')"}
+
+    def __init__(self):
+        super().__init__()
+        self._dest_ids = []
+        self._staged_sinks = None
+
+    def tr(self, string):
+        return QCoreApplication.translate(type(self).__name__, string)
+
+    def createInstance(self):  # noqa: N802 (QGIS's name)
+        return type(self)()
+
+    def group(self):
+        return self.tr("Terrain sketch")
+
+    def groupId(self):  # noqa: N802
+        return "terrainsketch"
+
+    def icon(self):
+        return QIcon(self.svgIconPath())
+
+    def svgIconPath(self):  # noqa: N802
+        return os.path.join(ICONS, self.ICON)
+
+    def check_cancelled(self, feedback):
+        if feedback is not None and feedback.isCanceled():
+            raise QgsProcessingException(self.tr("Cancelled: nothing was written."))
+
+    def parameterAsSink(self, parameters, name, context, fields,  # noqa: N802 (QGIS's name)
+                        geometryType=None, crs=None, *args, **kwargs):  # noqa: N803
+        """QGIS's parameterAsSink, staged while processAlgorithm runs (see the module)."""
+        if self._staged_sinks is None or args or kwargs:
+            extra = [v for v in (geometryType, crs) if v is not None]
+            return QgsProcessingAlgorithm.parameterAsSink(
+                self, parameters, name, context, fields, *extra, *args, **kwargs)
+        return self._staged_sinks.open(name, fields, geometryType, crs)
 
     def __init_subclass__(cls, **kwargs):
         """Wrap each subclass's processAlgorithm so that, however it ends, the input rasters
@@ -71,22 +120,31 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
         @functools.wraps(process)
         def process_algorithm(self, parameters, context, feedback):
             guard = raster_input.guard_inputs(self, parameters)
+            sinks = self._staged_sinks = outputs.StagedSinks(self, parameters, context)
             failure = None
             try:
-                return process(self, parameters, context, feedback)
+                results = process(self, parameters, context, feedback)
+                sinks.commit()  # every output complete: now they replace the old ones
+                return results
             except QgsProcessingException:
+                sinks.discard()
                 raise
             except MemoryError:
+                sinks.discard()
                 failure = tr("Not enough memory for this DEM: clip it (Raster > Extraction > "
                              "Clip) or resample it to larger cells (gdalwarp -tr), then run "
                              "again.")
-            except Exception as error:  # noqa: BLE001 -- a message, not a bare traceback
+            except BaseException as error:  # noqa: BLE001 -- a message, not a bare traceback
+                sinks.discard()
+                if not isinstance(error, Exception):
+                    raise  # KeyboardInterrupt, SystemExit
                 if feedback is not None:
                     feedback.pushDebugInfo(traceback.format_exc())
                 failure = tr("{0} failed unexpectedly ({1}: {2}). Nothing was written. This "
                              "is a bug in Terrain Sketch: please report it with the log.").format(
                                  self.displayName(), type(error).__name__, error)
             finally:
+                self._staged_sinks = None
                 raster_input.release_inputs(guard, context)
             # Raised outside the handler, so no traceback (holding open files) is chained.
             raise QgsProcessingException(failure)

@@ -17,6 +17,7 @@ import uuid
 
 from qgis.core import (
     QgsProcessing,
+    QgsProcessingAlgorithm,
     QgsProcessingContext,
     QgsProcessingException,
     QgsProcessingOutputLayerDefinition,
@@ -258,10 +259,11 @@ class StagedSinks:
             if QgsVectorFileWriter.driverForExtension(suffix):
                 return self._open_staged(name, destination, value, fields, wkb_type, crs)
             make_folder(name, destination)  # QGIS picks the format; the folder is ours to make
-        sink, dest_id = self.algorithm.parameterAsSink(self.parameters, name, self.context,
-                                                       fields, wkb_type, crs)
-        if sink is None:
-            raise QgsProcessingException(self.algorithm.invalidSinkError(self.parameters, name))
+        # QGIS's own (the algorithm's parameterAsSink may be the staging one, which calls this)
+        sink, dest_id = QgsProcessingAlgorithm.parameterAsSink(
+            self.algorithm, self.parameters, name, self.context, fields, wkb_type, crs)
+        if sink is None:  # an optional output not asked for: QGIS's answer, as it gives it
+            return sink, dest_id
         handle = _Sink(sink, name, dest_id)
         self._direct.append(handle)
         return handle, dest_id

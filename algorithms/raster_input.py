@@ -15,6 +15,7 @@ from qgis.core import (
     Qgis,
     QgsCoordinateReferenceSystem,
     QgsProcessingException,
+    QgsRectangle,
     QgsUnitTypes,
 )
 from qgis.PyQt.QtCore import QCoreApplication
@@ -231,19 +232,29 @@ class DemInfo:
 _PARAMETER_OF = {"DEM": "INPUT", "rating raster": "RATING"}
 
 
-def read_band(layer, band, what="DEM"):
-    """Band ``band`` of a raster layer as float64 and its valid mask (not nodata, finite).
-
-    The provider's block applies the layer's nodata settings: the source nodata value (unless
-    the user switched it off) and any user-defined nodata ranges.
-    """
+def check_band(layer, band, what="DEM"):
     if not 1 <= band <= layer.bandCount():
         raise QgsProcessingException(
             tr("Band {0} does not exist: the {1} has {2} band(s). Set BAND to a band from 1 to "
                "{2}.").format(band, what, layer.bandCount()))
+
+
+def read_band(layer, band, what="DEM", window=None):
+    """Band ``band`` of a raster layer as float64 and its valid mask (not nodata, finite).
+
+    window: (row0, col0, n_rows, n_cols), in cells from the north-west corner, to read only
+    that part of the grid (None: the whole band).
+    The provider's block applies the layer's nodata settings: the source nodata value (unless
+    the user switched it off) and any user-defined nodata ranges.
+    """
+    check_band(layer, band, what)
     provider = layer.dataProvider()
-    width, height = layer.width(), layer.height()
-    block = provider.block(band, layer.extent(), width, height)
+    if window is None:
+        width, height = layer.width(), layer.height()
+        request = layer.extent()
+    else:
+        request, height, width = _window_extent(layer, window)
+    block = provider.block(band, request, width, height)
     if block is None or not block.isValid() or block.width() != width \
             or block.height() != height:
         raise QgsProcessingException(_unreadable(layer, band, what))
@@ -271,6 +282,27 @@ def read_band(layer, band, what="DEM"):
                 if block.isNoData(r, c):
                     valid[r, c] = False
     return values, valid
+
+
+def _window_extent(layer, window):
+    """(map extent, n_rows, n_cols) of a window of whole cells of the layer's grid."""
+    row0, col0, n_rows, n_cols = (int(v) for v in window)
+    width, height = layer.width(), layer.height()
+    if not (0 <= row0 and 0 <= col0 and n_rows > 0 and n_cols > 0
+            and row0 + n_rows <= height and col0 + n_cols <= width):
+        raise ValueError("window {0} lies outside the {1} x {2} grid".format(
+            window, height, width))
+    extent = layer.extent()
+    x_res, y_res = extent.width() / width, extent.height() / height
+
+    def x_at(col):  # the grid's own edges exactly, so that edge strips are whole cells
+        return extent.xMaximum() if col == width else extent.xMinimum() + col * x_res
+
+    def y_at(row):
+        return extent.yMinimum() if row == height else extent.yMaximum() - row * y_res
+
+    rectangle = QgsRectangle(x_at(col0), y_at(row0 + n_rows), x_at(col0 + n_cols), y_at(row0))
+    return rectangle, n_rows, n_cols
 
 
 def _unreadable(layer, band, what):
@@ -311,23 +343,56 @@ def check_size(layer):
                 layer.width(), layer.height(), cells * BYTES_PER_CELL / 1e9, memory / 1e9))
 
 
+def check_dem(layer, band, z_factor, feedback):
+    """The :class:`DemInfo` of a DEM that the method can use (no cell is read): clear errors
+    for rotated grids, colour images, too few cells, a missing band, latitudes beyond the
+    poles; a warning for elevations in feet without Z_FACTOR."""
+    check_grid(layer, band)
+    check_dem_size(layer)
+    check_band(layer, band)
+    info = dem_grid(layer, feedback)
+    if layer.crs().isValid() and layer.crs().isGeographic():
+        check_geographic_extent(info)
+    warn_about_units(layer, band, z_factor, feedback)
+    return info
+
+
 def read_dem(layer, band, feedback, z_factor=1.0):
     """The DEM band, its valid mask and a :class:`DemInfo`; clear errors for unusable DEMs and
     warnings for suspicious ones (parameter names as the algorithms call them)."""
-    width, height = layer.width(), layer.height()
-    check_grid(layer, band)
+    info = check_dem(layer, band, z_factor, feedback)
     check_size(layer)
+    dem, valid = read_band(layer, band)
+    summary = ValueSummary(layer, band)
+    summary.add(dem, valid)
+    if summary.n_valid == 0:
+        raise no_valid_elevations(band, layer)
+    feedback.pushInfo(tr("DEM: {0} columns x {1} rows, cell {2:g} x {3:g} map units, band {4}; "
+                         "{5} of {6} cells hold elevations.").format(
+                             info.width, info.height, info.x_res, info.y_res, band,
+                             summary.n_valid, dem.size))
+    summary.warn(feedback)
+    return dem, valid, info
+
+
+def check_dem_size(layer):
+    width, height = layer.width(), layer.height()
     if max(width, height) < 3:
         raise QgsProcessingException(
             tr("INPUT has only {0} x {1} cells: rating needs a row or a column of at least 3 "
                "cells. Give a larger DEM.").format(width, height))
-    dem, valid = read_band(layer, band)
-    n_valid = int(valid.sum())
-    if n_valid == 0:
-        raise QgsProcessingException(tr(
-            "INPUT band {0} holds no valid elevations: every cell is nodata{1}. Check the DEM's "
-            "nodata value (Layer Properties > Transparency) or choose another BAND.").format(
-                band, _nodata_note(layer, band)))
+
+
+def no_valid_elevations(band, layer=None):
+    return QgsProcessingException(tr(
+        "INPUT band {0} holds no valid elevations: every cell is nodata{1}. Check the DEM's "
+        "nodata value (Layer Properties > Transparency) or choose another BAND.").format(
+            band, _nodata_note(layer, band) if layer is not None else ""))
+
+
+def dem_grid(layer, feedback):
+    """The :class:`DemInfo` of a DEM layer, from its extent and CRS (no cell is read)."""
+    width, height = layer.width(), layer.height()
     extent = layer.extent()
     x_res = extent.width() / width
     y_res = extent.height() / height
@@ -338,15 +403,7 @@ def read_dem(layer, band, feedback, z_factor=1.0):
         if not layer.crs().isGeographic():
             feedback.pushWarning(tr(
                 "The DEM has no CRS or its units are unknown: taking map units as metres."))
-    feedback.pushInfo(tr("DEM: {0} columns x {1} rows, cell {2:g} x {3:g} map units, band {4}; "
-                         "{5} of {6} cells hold elevations.").format(
-                             width, height, x_res, y_res, band, n_valid, dem.size))
-    info = DemInfo(width, height, x_res, y_res, geotransform, metres, how)
-    warn_about_values(layer, band, dem, valid, feedback)
-    warn_about_units(layer, band, z_factor, feedback)
-    if layer.crs().isValid() and layer.crs().isGeographic():
-        check_geographic_extent(info)
-    return dem, valid, info
+    return DemInfo(width, height, x_res, y_res, geotransform, metres, how)
 
 
 _COLOUR_BANDS = {
@@ -404,44 +461,67 @@ USUAL_VOIDS = (-32768.0, -32767.0, -9999.0, -99999.0, float(np.finfo(np.float32)
 MAX_PLAUSIBLE_RELIEF_M = 9000.0
 
 
-def warn_about_values(layer, band, dem, valid, feedback):
-    """Warnings for values that are read in a way the user may not expect."""
-    infinite = int(np.count_nonzero(np.isinf(dem)))
-    provider = layer.dataProvider()
-    nodata = None
-    if provider.sourceHasNoDataValue(band) and provider.useSourceNoDataValue(band):
-        nodata = provider.sourceNoDataValue(band)
-    nan = int(np.count_nonzero(np.isnan(dem)))
-    if infinite or (nan and not (nodata is not None and math.isnan(nodata))):
-        feedback.pushWarning(tr(
-            "INPUT holds {0} NaN and {1} infinite values: they are treated as nodata.")
-            .format(nan, infinite))
-    low, high = float(dem[valid].min()), float(dem[valid].max())
-    if nodata is None:
-        for void in USUAL_VOIDS:
-            n = int(np.count_nonzero(dem[valid] == void))
+class ValueSummary:
+    """What the warnings about a DEM's values need, gathered strip by strip (ratecells reads
+    the DEM in strips, the other algorithms at once)."""
+
+    def __init__(self, layer, band):
+        self.layer = layer
+        provider = layer.dataProvider()
+        self.nodata = None
+        if provider.sourceHasNoDataValue(band) and provider.useSourceNoDataValue(band):
+            self.nodata = provider.sourceNoDataValue(band)
+        self.n_valid = self.nan = self.infinite = self.finite_nodata = 0
+        self.low, self.high = math.inf, -math.inf
+        self.voids = dict.fromkeys(USUAL_VOIDS, 0)
+
+    def add(self, dem, valid):
+        self.n_valid += int(np.count_nonzero(valid))
+        self.nan += int(np.count_nonzero(np.isnan(dem)))
+        self.infinite += int(np.count_nonzero(np.isinf(dem)))
+        self.finite_nodata += int(np.count_nonzero(np.isfinite(dem) & ~valid))
+        values = dem[valid]
+        if values.size:
+            self.low = min(self.low, float(values.min()))
+            self.high = max(self.high, float(values.max()))
+            if self.nodata is None:
+                for void in USUAL_VOIDS:
+                    self.voids[void] += int(np.count_nonzero(values == void))
+
+    def relief(self):
+        return self.high - self.low if self.n_valid else 0.0
+
+    def warn(self, feedback):
+        """Warnings for values that are read in a way the user may not expect."""
+        nodata, low, high = self.nodata, self.low, self.high
+        nan_is_nodata = nodata is not None and math.isnan(nodata)
+        if self.infinite or (self.nan and not nan_is_nodata):
+            feedback.pushWarning(tr(
+                "INPUT holds {0} NaN and {1} infinite values: they are treated as nodata.")
+                .format(self.nan, self.infinite))
+        for void, n in self.voids.items():
             if n:
                 feedback.pushWarning(tr(
                     "INPUT has no nodata value, but {0} cells hold {1:g}, a usual nodata value: "
                     "they are taken as elevations. If they are voids, set the nodata value "
                     "(Layer Properties > Transparency, or gdal_edit -a_nodata {1:g}).").format(
                         n, void))
-    if nodata is not None and math.isfinite(nodata) and low < nodata < high:
-        n = int(np.count_nonzero(np.isfinite(dem) & ~valid))
-        feedback.pushWarning(tr(
-            "INPUT's nodata value {0:g} lies within its elevations ({1:g} to {2:g}): every cell "
-            "equal to {0:g} ({3} cells) is treated as nodata, also where it is a real "
-            "elevation. If {0:g} is a real elevation in this DEM, clear or change the nodata "
-            "value (Layer Properties > Transparency, or gdal_edit -unsetnodata).").format(
-                nodata, low, high, n))
-    if low == high:
-        feedback.pushWarning(tr(
-            "INPUT is flat (every elevation is {0:g}): every rating is 0 and a sketch has no "
-            "strokes.").format(low))
-    if layer.width() < 3 or layer.height() < 3:
-        feedback.pushWarning(tr(
-            "INPUT has {0} x {1} cells: profiles of fewer than 3 cells have no interior cell, "
-            "so their ratings are all 0.").format(layer.width(), layer.height()))
+        if nodata is not None and math.isfinite(nodata) and low < nodata < high:
+            feedback.pushWarning(tr(
+                "INPUT's nodata value {0:g} lies within its elevations ({1:g} to {2:g}): every "
+                "cell equal to {0:g} ({3} cells) is treated as nodata, also where it is a real "
+                "elevation. If {0:g} is a real elevation in this DEM, clear or change the nodata "
+                "value (Layer Properties > Transparency, or gdal_edit -unsetnodata).").format(
+                    nodata, low, high, self.finite_nodata))
+        if self.n_valid and low == high:
+            feedback.pushWarning(tr(
+                "INPUT is flat (every elevation is {0:g}): every rating is 0 and a sketch has "
+                "no strokes.").format(low))
+        if self.layer.width() < 3 or self.layer.height() < 3:
+            feedback.pushWarning(tr(
+                "INPUT has {0} x {1} cells: profiles of fewer than 3 cells have no interior "
+                "cell, so their ratings are all 0.").format(self.layer.width(),
+                                                           self.layer.height()))
 
 
 _FEET = ("ft", "foot", "feet", "us-ft", "ftus", "us survey foot", "us_survey_foot",
@@ -483,9 +563,9 @@ def warn_about_units(layer, band, z_factor, feedback):
             "leave Z_FACTOR at 1 unless you mean to exaggerate.").format(unit, z_factor))
 
 
-def warn_about_relief(info, dem, valid, z_factor, row_spacing, col_spacing, feedback):
+def warn_about_relief(info, relief, z_factor, row_spacing, col_spacing, feedback):
     """Warn when the relief, in metres after Z_FACTOR, cannot be real for the DEM's extent."""
-    relief = float(dem[valid].max() - dem[valid].min()) * z_factor
+    relief = float(relief) * z_factor  # relief: of the raw elevations
     east_west = float(np.max(np.atleast_1d(row_spacing))) * info.width
     north_south = float(col_spacing) * info.height
     extent = max(east_west, north_south)
@@ -560,7 +640,8 @@ def prepare_dem(layer, band, z_factor, feedback):
     and the plausibility warnings that need both."""
     dem, valid, info = read_dem(layer, band, feedback, z_factor)
     row_spacing, col_spacing = spacing_in_metres(layer, info, feedback)
-    warn_about_relief(info, dem, valid, z_factor, row_spacing, col_spacing, feedback)
+    relief = float(dem[valid].max() - dem[valid].min())
+    warn_about_relief(info, relief, z_factor, row_spacing, col_spacing, feedback)
     return dem, valid, info, row_spacing, col_spacing
 
 

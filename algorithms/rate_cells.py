@@ -6,6 +6,7 @@ column rating (profiles north to south); NaN (the bands' nodata value) where the
 """
 import math
 import os
+import traceback
 
 import numpy as np
 from osgeo import gdal
@@ -25,10 +26,9 @@ from qgis.PyQt.QtGui import QIcon
 
 from ..core import rating
 from ..core.errors import Cancelled
-from . import outputs
+from . import outputs, raster_input
 from .base import TerrainSketchAlgorithm
-from .raster_input import (METRIC_KEYS, gdal_error_message, load_raster_layer, prepare_dem,
-                           rating_kernel)
+from .raster_input import METRIC_KEYS
 
 ICON_PATH = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons", "terrain_sketch.svg")
 
@@ -37,6 +37,11 @@ METRIC_UNITS = ("m2", "m", "m")
 
 BAND_DESCRIPTIONS = ("Row rating (profiles west to east)",
                      "Column rating (profiles north to south)")
+
+# Cells of the DEM read and rated at a time (a strip of whole rows or whole columns): the
+# memory ratecells needs beyond QGIS's own is a strip's, whatever the DEM's size, about 220
+# bytes a cell with the NumPy kernel and 65 with numba (measured; README "Memory and speed").
+STRIP_CELLS = 1_000_000
 
 
 class RateCells(TerrainSketchAlgorithm):
@@ -124,7 +129,7 @@ class RateCells(TerrainSketchAlgorithm):
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         if feedback is None:
             feedback = QgsProcessingFeedback()
-        layer = load_raster_layer(self, parameters, self.INPUT, context)
+        layer = raster_input.load_raster_layer(self, parameters, self.INPUT, context)
         if layer is None or not layer.isValid():
             raise QgsProcessingException(self.invalidRasterError(parameters, self.INPUT))
         band = self.parameterAsInt(parameters, self.BAND, context)
@@ -139,121 +144,203 @@ class RateCells(TerrainSketchAlgorithm):
                 self.tr("Z_FACTOR must be a number greater than 0, not {0} (1 for elevations in "
                         "metres, 0.3048 for feet).").format(z_factor))
 
-        dem, valid, info, row_spacing, col_spacing = prepare_dem(layer, band, z_factor, feedback)
-        if feedback.isCanceled():
-            raise QgsProcessingException(self.tr("Cancelled"))
-        feedback.setProgress(5)
-
+        info = raster_input.check_dem(layer, band, z_factor, feedback)
+        feedback.pushInfo(self.tr("DEM: {0} columns x {1} rows, cell {2:g} x {3:g} map units, "
+                                  "band {4}.").format(info.width, info.height, info.x_res,
+                                                      info.y_res, band))
+        row_spacing, col_spacing = raster_input.spacing_in_metres(layer, info, feedback)
         feedback.pushInfo(self.tr("Metric: {0}; z factor {1:g}.")
                           .format(METRIC_KEYS[metric], z_factor))
+        kernel = raster_input.rating_kernel(feedback)
 
-        def progress(fraction):
-            try:
-                fraction = min(max(float(fraction), 0.0), 1.0)
-            except (TypeError, ValueError):
-                fraction = 0.0
-            feedback.setProgress(5.0 + 90.0 * fraction)
-            return not feedback.isCanceled()
-
-        kernel = rating_kernel(feedback)
+        driver, temporary = self._create_target(destination)
         try:
-            row_rating, col_rating = rating.rate_dem(
-                dem, valid, metric, row_spacing, col_spacing, z_factor, progress, kernel=kernel)
-        except Cancelled:
-            raise QgsProcessingException(self.tr("Cancelled")) from None
-        if feedback.isCanceled():
-            raise QgsProcessingException(self.tr("Cancelled"))
-        feedback.setProgress(95)
-
-        self._write(destination, layer, info, row_rating, col_rating, valid, metric, z_factor,
-                    band, feedback)
+            dataset = self._create(driver, temporary, layer, info, metric, z_factor, band)
+            summary = self._rate_rows(layer, band, dataset, row_spacing, metric, z_factor,
+                                      kernel, feedback)
+            if summary.n_valid == 0:
+                raise raster_input.no_valid_elevations(band, layer)
+            feedback.pushInfo(self.tr("{0} of {1} cells hold elevations.")
+                              .format(summary.n_valid, info.width * info.height))
+            summary.warn(feedback)
+            raster_input.warn_about_relief(info, summary.relief(), z_factor, row_spacing,
+                                           col_spacing, feedback)
+            self._rate_columns(layer, band, dataset, col_spacing, metric, z_factor, kernel,
+                               feedback)
+            self._flush(dataset, destination, temporary)
+            dataset = None
+            if feedback.isCanceled():
+                raise Cancelled()
+            # One atomic rename: an existing output is either the old file or the new one.
+            outputs.replace_with(self.OUTPUT, temporary, destination)
+        except BaseException as error:
+            # Close the raster before deleting it: the finished frames in the traceback still
+            # hold it (and its bands).
+            dataset = None
+            traceback.clear_frames(error.__traceback__)
+            _delete_dataset(driver, temporary)
+            if isinstance(error, Cancelled):
+                raise QgsProcessingException(self.tr("Cancelled")) from None
+            raise
+        feedback.pushInfo(self.tr("Wrote {0}").format(destination))
         feedback.setProgress(100)
         return {self.OUTPUT: destination}
 
+    # ------------------------------------------------------------------ rating in strips
+    #
+    # Rows are rated from strips of whole rows, then columns from strips of whole columns, so
+    # that only one strip of the DEM and of its ratings is in memory at a time.  Ratings along
+    # one profile do not depend on any other profile, so the result is the same as rating the
+    # whole DEM at once.
+
+    def _rate_rows(self, layer, band, dataset, row_spacing, metric, z_factor, kernel, feedback):
+        """Rate the rows into band 1, 0-50 % of the progress; a raster_input.ValueSummary of
+        the DEM, gathered on the way (for the warnings about its values)."""
+        height, width = dataset.RasterYSize, dataset.RasterXSize
+        out_band = dataset.GetRasterBand(1)
+        row_spacing = np.broadcast_to(np.asarray(row_spacing, dtype=np.float64), (height,))
+        summary = raster_input.ValueSummary(layer, band)
+        for r0, n in _strips(height, width, out_band.GetBlockSize()[1]):
+            if feedback.isCanceled():
+                raise Cancelled()
+            dem, valid = raster_input.read_band(layer, band, window=(r0, 0, n, width))
+            summary.add(dem, valid)
+            rated = rating.rate_profiles(
+                dem, valid, metric, spacing=row_spacing[r0:r0 + n], z_factor=z_factor,
+                progress=_progress(feedback, 0.0, r0, n, height), kernel=kernel)
+            del dem
+            rated[~valid] = np.nan
+            self._write_strip(out_band, rated, 0, r0, dataset)
+        return summary
+
+    def _rate_columns(self, layer, band, dataset, col_spacing, metric, z_factor, kernel,
+                      feedback):
+        """Rate the columns into band 2, 50-100 % of the progress."""
+        height, width = dataset.RasterYSize, dataset.RasterXSize
+        out_band = dataset.GetRasterBand(2)
+        for c0, n in _strips(width, height, out_band.GetBlockSize()[0]):
+            if feedback.isCanceled():
+                raise Cancelled()
+            dem, valid = raster_input.read_band(layer, band, window=(0, c0, height, n))
+            rated = rating.rate_profiles(
+                dem.T, valid.T, metric, spacing=col_spacing, z_factor=z_factor,
+                progress=_progress(feedback, 0.5, c0, n, width), kernel=kernel)
+            del dem
+            rated = np.ascontiguousarray(rated.T)
+            rated[~valid] = np.nan
+            self._write_strip(out_band, rated, c0, 0, dataset)
+
+    def _write_strip(self, out_band, values, xoff, yoff, dataset):
+        # With gdal.UseExceptions() (QGIS >= 3.34) GDAL raises; the reason is kept as text.
+        reason = None
+        try:
+            written = out_band.WriteArray(values, xoff=xoff, yoff=yoff)
+        except (RuntimeError, ValueError) as error:
+            written, reason = -1, str(error)
+        if written != 0:
+            raise outputs.write_failure(self.OUTPUT, self._destination,
+                                        reason or raster_input.gdal_error_message(),
+                                        dataset.GetDescription())
+        # Write the strip out now rather than let GDAL's block cache (a share of the machine's
+        # RAM) fill with ratings; strips end on block boundaries where they can (in a GeoTIFF
+        # up to 62,500 cells a side, see _tile_size), so that each block is written once.
+        self._flush(dataset, self._destination, dataset.GetDescription())
+
+    def _flush(self, dataset, destination, temporary):
+        """FlushCache, with a failure (a full disk) reported on the user's path."""
+        gdal.ErrorReset()  # so that only an error of this flush counts
+        reason = None
+        try:
+            dataset.FlushCache()
+        except RuntimeError as error:
+            reason = str(error)
+        if reason or (gdal.GetLastErrorType() >= gdal.CE_Failure
+                      and raster_input.gdal_error_message()):
+            raise outputs.write_failure(self.OUTPUT, destination,
+                                        reason or raster_input.gdal_error_message(), temporary)
+
     # ------------------------------------------------------------------ writing
 
-    def _write(self, destination, layer, info, row_rating, col_rating, valid, metric, z_factor,
-               band, feedback):
-        """Write both bands to a temporary file beside ``destination``, then rename it there."""
+    def _create_target(self, destination):
+        """(driver, temporary path beside ``destination``) for the output's format."""
         extension = os.path.splitext(destination)[1].lstrip(".").lower()
         driver_name = QgsRasterFileWriter.driverForExtension(extension) or "GTiff"
         driver = gdal.GetDriverByName(driver_name)
         if driver is None or driver.GetMetadataItem(gdal.DCAP_CREATE) != "YES":
             raise QgsProcessingException(
                 self.tr("OUTPUT: cannot write ratings in the format of '{0}'; use a GeoTIFF "
-                        "(.tif).")
-                .format(destination))
-        options = []
-        if driver_name == "GTiff":
-            options = ["COMPRESS=DEFLATE", "PREDICTOR=3", "TILED=YES", "BIGTIFF=IF_SAFER"]
-
+                        "(.tif).").format(destination))
         outputs.make_folder(self.OUTPUT, destination)
-        temporary = outputs.temporary_beside(destination)
+        self._destination = destination
+        return driver, outputs.temporary_beside(destination)
 
-        def failed(reason=None):
-            # Name the user's file, not the temporary one, and say why.
-            return outputs.write_failure(self.OUTPUT, destination,
-                                         reason or gdal_error_message(), temporary)
-
-        height, width = valid.shape
-        geotransform = info.geotransform
-        dataset = out_band = None
+    def _create(self, driver, temporary, layer, info, metric, z_factor, band):
+        """The empty two-band Float64 ratings raster, georeferenced and described."""
+        options = []
+        if driver.ShortName == "GTiff":
+            tile = _tile_size(info.width, info.height)
+            # One band per tile (not GDAL's default pixel interleaving), so that a tile of row
+            # ratings is final when the row pass writes it.
+            options = ["COMPRESS=DEFLATE", "PREDICTOR=3", "TILED=YES", "INTERLEAVE=BAND",
+                       "BLOCKXSIZE={0}".format(tile), "BLOCKYSIZE={0}".format(tile),
+                       "BIGTIFF=IF_SAFER"]
+        reason = None
         try:
-            # With gdal.UseExceptions() (QGIS >= 3.34) GDAL raises; the reason is kept as text,
-            # never chained: the GDAL frames in a traceback would keep the file open.
-            reason = None
-            try:
-                dataset = driver.Create(temporary, width, height, 2, gdal.GDT_Float64, options)
-            except RuntimeError as error:
-                reason = str(error)
-            if dataset is None:
-                raise failed(reason)
-            dataset.SetGeoTransform(geotransform)
-            crs = layer.crs()
-            if crs.isValid():
-                dataset.SetProjection(crs.toWkt(
-                    QgsCoordinateReferenceSystem.WktVariant.WKT_PREFERRED_GDAL))
-            dataset.SetMetadata({
-                "TERRAIN_SKETCH_ALGORITHM": "terrainsketch:ratecells",
-                "TERRAIN_SKETCH_METRIC": METRIC_KEYS[metric],
-                "TERRAIN_SKETCH_Z_FACTOR": repr(float(z_factor)),
-                "TERRAIN_SKETCH_SOURCE_BAND": str(band),
-            })
-            for index, values in enumerate((row_rating, col_rating), start=1):
-                values = np.array(values, dtype=np.float64, copy=True)
-                values[~valid] = np.nan
-                out_band = dataset.GetRasterBand(index)
-                out_band.SetDescription(BAND_DESCRIPTIONS[index - 1])
-                out_band.SetNoDataValue(float("nan"))
-                out_band.SetUnitType(METRIC_UNITS[metric])
-                try:
-                    written = out_band.WriteArray(values)
-                except (RuntimeError, ValueError) as error:
-                    written, reason = -1, str(error)
-                if written != 0:
-                    raise failed(reason)
-                feedback.setProgress(95 + 2 * index)
-                if feedback.isCanceled():
-                    raise QgsProcessingException(self.tr("Cancelled: nothing was written."))
-            gdal.ErrorReset()  # so that only an error of the flush below counts
-            try:
-                dataset.FlushCache()
-            except RuntimeError as error:
-                reason = str(error)
-            if reason or (gdal.GetLastErrorType() >= gdal.CE_Failure and gdal_error_message()):
-                raise failed(reason)
-            dataset = None  # closes the file: everything is on disk now
-            if feedback.isCanceled():
-                raise QgsProcessingException(self.tr("Cancelled: nothing was written."))
-            # One atomic rename: an existing output is either the old file or the new one.
-            outputs.replace_with(self.OUTPUT, temporary, destination)
-        except BaseException:
-            # Drop every reference (a band keeps its dataset open) so the file is closed, even
-            # while the traceback keeps this frame alive.
-            out_band = dataset = None
-            _delete_dataset(driver, temporary)
-            raise
-        feedback.pushInfo(self.tr("Wrote {0}").format(destination))
+            dataset = driver.Create(temporary, info.width, info.height, 2, gdal.GDT_Float64,
+                                    options)
+        except RuntimeError as error:  # gdal.UseExceptions() (QGIS >= 3.34)
+            dataset, reason = None, str(error)
+        if dataset is None:
+            raise outputs.write_failure(self.OUTPUT, self._destination,
+                                        reason or raster_input.gdal_error_message(), temporary)
+        dataset.SetGeoTransform(info.geotransform)
+        crs = layer.crs()
+        if crs.isValid():
+            dataset.SetProjection(crs.toWkt(
+                QgsCoordinateReferenceSystem.WktVariant.WKT_PREFERRED_GDAL))
+        dataset.SetMetadata({
+            "TERRAIN_SKETCH_ALGORITHM": "terrainsketch:ratecells",
+            "TERRAIN_SKETCH_METRIC": METRIC_KEYS[metric],
+            "TERRAIN_SKETCH_Z_FACTOR": repr(float(z_factor)),
+            "TERRAIN_SKETCH_SOURCE_BAND": str(band),
+        })
+        for index, description in enumerate(BAND_DESCRIPTIONS, start=1):
+            out_band = dataset.GetRasterBand(index)
+            out_band.SetDescription(description)
+            out_band.SetNoDataValue(float("nan"))
+            out_band.SetUnitType(METRIC_UNITS[metric])
+        return dataset
+
+
+def _tile_size(width, height):
+    """The largest GeoTIFF tile side (256 down to 16) whose strips stay within STRIP_CELLS."""
+    for tile in (256, 128, 64, 32):
+        if tile * max(width, height) <= STRIP_CELLS:
+            return tile
+    return 16
+
+
+def _strips(length, across, block):
+    """(first, count) of strips of whole profiles of ``across`` cells each: at most STRIP_CELLS
+    cells (or one profile), and a whole number of ``block`` profiles when that fits, so that
+    every block of the output is written once."""
+    per_strip = max(1, STRIP_CELLS // max(across, 1))
+    if per_strip >= block:
+        per_strip -= per_strip % block
+    for first in range(0, length, per_strip):
+        yield first, min(per_strip, length - first)
+
+
+def _progress(feedback, base, first, count, total):
+    """A core progress callback mapping a strip's fraction into its half of the progress."""
+    def progress(fraction):
+        try:
+            fraction = min(max(float(fraction), 0.0), 1.0)
+        except (TypeError, ValueError):
+            fraction = 0.0
+        feedback.setProgress(100.0 * (base + 0.5 * (first + fraction * count) / total))
+        return not feedback.isCanceled()
+    return progress
 
 
 def _delete_dataset(driver, path):

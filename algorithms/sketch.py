@@ -7,11 +7,7 @@ everything is computed, so a cancelled run leaves no output behind.
 """
 import math
 
-import numpy as np
 from qgis.core import (
-    Qgis,
-    QgsCoordinateReferenceSystem,
-    QgsCoordinateTransform,
     QgsFeature,
     QgsFeatureSink,
     QgsField,
@@ -23,51 +19,35 @@ from qgis.core import (
     QgsProcessingException,
     QgsProcessingMultiStepFeedback,
     QgsProcessingOutputNumber,
-    QgsProcessingParameterBand,
     QgsProcessingParameterBoolean,
     QgsProcessingParameterEnum,
     QgsProcessingParameterFeatureSink,
     QgsProcessingParameterNumber,
-    QgsProcessingParameterRasterLayer,
     QgsWkbTypes,
 )
 from qgis.PyQt.QtCore import QCoreApplication
-
-try:
-    from qgis.PyQt.QtCore import QVariant
-except ImportError:  # Qt 6 builds
-    QVariant = None
 from qgis.PyQt.QtGui import QIcon
 
-from ..core import corecells, rating, sketch, views
+from ..core import azimuth, corecells, rating, sketch, views
 from ..core.errors import Cancelled
-from . import outputs, raster_input, styles
+from . import any_direction, raster_input, style_variants, styles
+from . import common_parameters as common
 from .base import TerrainSketchAlgorithm
+from .compat import FIELD_DOUBLE, FIELD_INT, FIELD_STRING
+from .common_parameters import TYPE_LABELS  # noqa: F401  (kept importable from here)
 from .rate_cells import ICON_PATH
 
-TYPE_LABELS = ("+parallel (silhouettes)", "+orthogonal (ridges and spurs)",
-               "-orthogonal (valleys)", "-parallel (valleys behind silhouettes)")
 STAT_NAMES = (("TOLERANCE", "tolerance used"), ("N_CORE", "core cells"),
               ("CORE_SHARE", "core cells, % of valid cells"), ("N_STROKES", "p-strokes"),
               ("N_STROKE_CELLS", "cells in p-strokes"))
 
 
-# QgsField takes QMetaType types from QGIS 3.38 on (QVariant ones are deprecated there and gone
-# with Qt 6); 3.22 accepts only QVariant types.
-if Qgis.QGIS_VERSION_INT >= 33800:
-    from qgis.PyQt.QtCore import QMetaType
-
-    _STRING, _INT, _DOUBLE = QMetaType.Type.QString, QMetaType.Type.Int, QMetaType.Type.Double
-else:
-    _STRING, _INT, _DOUBLE = QVariant.String, QVariant.Int, QVariant.Double
-
-
 def stroke_fields():
     fields = QgsFields()
-    fields.append(QgsField("stroke_type", _STRING, len=12))
+    fields.append(QgsField("stroke_type", FIELD_STRING, len=12))
     for name in ("profile", "first_cell", "last_cell", "n_cells", "n_core"):
-        fields.append(QgsField(name, _INT))
-    fields.append(QgsField("max_rating", _DOUBLE))
+        fields.append(QgsField(name, FIELD_INT))
+    fields.append(QgsField("max_rating", FIELD_DOUBLE))
     return fields
 
 
@@ -86,10 +66,17 @@ class Sketch(TerrainSketchAlgorithm):
     HORIZON = "HORIZON"
     OUTPUT_STROKES = "OUTPUT_STROKES"
     OUTPUT_LAYOUT = "OUTPUT_LAYOUT"
+    AZIMUTH = "AZIMUTH"
+    DEPTH_CUEING = "DEPTH_CUEING"
+    DEPTH_DETAIL = "DEPTH_DETAIL"
+    NEG_PARALLEL_SYMBOL = "NEG_PARALLEL_SYMBOL"
+    ANY_DIRECTION = 4  # VIEW option: from AZIMUTH
 
     def __init__(self):
         super().__init__()
         self._dest_ids = []
+        self._renderer_for = styles.sketch_renderer_for
+        self._view_text = ""
 
     def tr(self, string):
         return QCoreApplication.translate("Sketch", string)
@@ -117,88 +104,37 @@ class Sketch(TerrainSketchAlgorithm):
                        "hidden lines,landscape,pictorial").split(",")
 
     def shortHelpString(self):  # noqa: N802
-        return self.tr(
+        # The shared parameters are explained once, in common_parameters, for every tool.
+        return (self.tr(
             "<p>Draws a DEM as a terrain sketch: the few pencil strokes a cartographer would "
             "draw to show silhouettes, ridges and valleys (Dowson 1994, after Visvalingam). "
             "Every cell is rated along its row and its column; cells rated beyond a tolerance "
             "become <i>core cells</i> of four stroke types; strings of core cells are extended "
             "along the profiles into <i>p-strokes</i>; the strokes are drawn in a "
-            "vertical-oblique view with hidden lines removed.</p>"
-            "<h3>Parameters</h3>"
-            "<p><b>Elevation model</b>, <b>Band</b>, <b>Rating metric</b>, <b>Z factor</b>: as "
-            "in <i>Rate cells</i> (Z factor 0.3048 for elevations in feet).</p>"
-            "<p><b>Cell ratings</b> (optional): the output of <i>Rate cells</i> for the same "
-            "DEM, so the slow rating runs once for many sketches.</p>"
-            "<p><b>View from</b>: the side the viewer stands on. Profiles across the line of "
-            "sight are drawn: rows from the south or north, columns from the west or east.</p>"
-            "<p><b>Tolerances as</b>: <i>share of cells</i> (default) sets each type's tolerance "
-            "so that the given per cent of the DEM's valid cells become its core cells, which "
-            "carries over between DEMs; <i>rating value</i> takes the tolerance as a rating "
-            "(square metres for effective area, metres otherwise). Raising a tolerance (or "
-            "lowering a share) keeps fewer, stronger features: fewer strokes.</p>"
-            "<p><b>Stroke types</b>: <i>+parallel</i>, convex across the line of sight: the "
-            "silhouettes of hills, the most important strokes; <i>+orthogonal</i>, convex "
-            "along the profile: ridges and spurs running towards you; <i>-orthogonal</i>, "
-            "concave along the profile: valleys; <i>-parallel</i>, concave across the line of "
-            "sight: the ground behind a silhouette. Each can be switched off.</p>"
-            "<p><b>Extension</b> to the viewer's left and right: <i>none</i> draws only the "
-            "core cells; <i>minimal</i> adds one cell, a short tick that suggests light from "
-            "one side; <i>full</i> follows the profile until the curvature changes sign, a "
-            "long flowing line. The defaults are the thesis's (table 4.3): silhouettes full "
-            "both ways, ridges one cell to the right, valleys one cell to the left.</p>"
-            "<p><b>Simplify strokes</b>: a tolerance in layout units (0 = off) to thin the "
-            "strokes' vertices for small drawings.</p>"
-            "<p><b>Vertical exaggeration</b>: multiplies heights in the drawing (thesis: 3). "
-            "<b>Profile separation</b>: the vertical offset between neighbouring profiles in "
-            "the drawing, in map units; 0 takes a fifth of the cell size. With the separation "
-            "equal to the cell size, the view from the south lines up with the DEM as a "
-            "plan-oblique map.</p>"
+            "vertical-oblique view with hidden lines removed. <i>Tolerance guide</i> and "
+            "<i>Core cells as points</i> help to choose the tolerances.</p>"
+            "<h3>Parameters</h3>")
+            + common.help_dem() + common.help_metric() + common.help_rating()
+            + common.help_view() + common.help_tolerances() + common.help_draw()
+            + common.help_extensions() + self.tr(
+            "<p><b>Simplify strokes with</b> Visvalingam (an area) or Douglas-Peucker (a "
+            "distance), and the <b>Stroke simplification tolerance</b> in layout units (0 = "
+            "off): thins the strokes' vertices for small drawings; the strokes keep their "
+            "ends and stay on their profiles.</p>")
+            + common.help_layout() + self.tr(
             "<p><b>Draw the horizon</b>: adds the most distant profile (as far as it is "
             "visible).</p>"
             "<p><b>Strokes on the map</b>: the p-strokes along their rows or columns, 3-D lines "
             "in the DEM's CRS. <b>Sketch layout</b>: the vertical-oblique drawing with hidden "
-            "parts clipped away, in the DEM's CRS (a UTM zone for a geographic DEM). Both are "
-            "styled with the thesis's symbolism and tagged by <i>stroke_type</i>.</p>")
+            "parts clipped away, in the DEM's CRS (a UTM zone for a geographic DEM); "
+            "<i>Export sketch for print</i> makes a PNG, SVG or PDF of it. Both are styled "
+            "with the thesis's symbolism and tagged by <i>stroke_type</i>.</p>")
+            + any_direction.help_text())
 
     def initAlgorithm(self, config=None):  # noqa: N802
-        self.addParameter(QgsProcessingParameterRasterLayer(
-            self.INPUT, self.tr("Elevation model (DEM)")))
-        self.addParameter(QgsProcessingParameterBand(
-            self.BAND, self.tr("Band"), defaultValue=1, parentLayerParameterName=self.INPUT))
-        self.addParameter(QgsProcessingParameterEnum(
-            self.METRIC, self.tr("Rating metric"),
-            options=[self.tr("Effective area (Visvalingam)"),
-                     self.tr("Perpendicular distance (Visvalingam)"),
-                     self.tr("Douglas-Peucker offset")], defaultValue=0))
-        self.addParameter(QgsProcessingParameterNumber(
-            self.Z_FACTOR, self.tr("Z factor (0.3048 for elevations in feet)"),
-            type=QgsProcessingParameterNumber.Type.Double, defaultValue=1.0, minValue=0.0))
-        self.addParameter(QgsProcessingParameterRasterLayer(
-            self.RATING, self.tr("Cell ratings from 'Rate cells' (optional)"), optional=True))
-        self.addParameter(QgsProcessingParameterEnum(
-            self.VIEW, self.tr("View from"),
-            options=[self.tr("South"), self.tr("West"), self.tr("North"), self.tr("East")],
-            defaultValue=0))
-        self.addParameter(QgsProcessingParameterEnum(
-            self.TOLERANCE_MODE, self.tr("Tolerances as"),
-            options=[self.tr("Share of the valid cells (%)"), self.tr("Rating value")],
-            defaultValue=0))
-        extensions = [self.tr("None"), self.tr("Minimal (one cell)"),
-                      self.tr("Full (to the change of curvature)")]
-        for i, key in enumerate(corecells.TYPE_KEYS):
-            label = self.tr(TYPE_LABELS[i])
-            self.addParameter(QgsProcessingParameterBoolean(
-                "DRAW_" + key, self.tr("Draw {0}").format(label), defaultValue=True))
-            self.addParameter(QgsProcessingParameterNumber(
-                "TOL_" + key, self.tr("Tolerance of {0}").format(label),
-                type=QgsProcessingParameterNumber.Type.Double,
-                defaultValue=corecells.THESIS_SHARES[i], minValue=0.0))
-            self.addParameter(QgsProcessingParameterEnum(
-                "EXTEND_LEFT_" + key, self.tr("Extend {0} to the left").format(label),
-                options=extensions, defaultValue=sketch.THESIS_EXTEND_LEFT[i]))
-            self.addParameter(QgsProcessingParameterEnum(
-                "EXTEND_RIGHT_" + key, self.tr("Extend {0} to the right").format(label),
-                options=extensions, defaultValue=sketch.THESIS_EXTEND_RIGHT[i]))
+        # Shared with corecells and the other tools, so names and defaults always agree.
+        common.add_dem_parameters(self)
+        common.add_core_cell_parameters(self)
         self.addParameter(QgsProcessingParameterEnum(
             self.SIMPLIFY_METHOD, self.tr("Simplify strokes with"),
             options=[self.tr("Visvalingam (area)"), self.tr("Douglas-Peucker (distance)")],
@@ -206,12 +142,7 @@ class Sketch(TerrainSketchAlgorithm):
         self.addParameter(QgsProcessingParameterNumber(
             self.SIMPLIFY_TOLERANCE, self.tr("Stroke simplification tolerance (0 = off)"),
             type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0))
-        self.addParameter(QgsProcessingParameterNumber(
-            self.VERTICAL_EXAGGERATION, self.tr("Vertical exaggeration"),
-            type=QgsProcessingParameterNumber.Type.Double, defaultValue=3.0, minValue=0.0))
-        self.addParameter(QgsProcessingParameterNumber(
-            self.PROFILE_SEPARATION, self.tr("Profile separation (map units, 0 = automatic)"),
-            type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0))
+        common.add_layout_parameters(self)
         self.addParameter(QgsProcessingParameterBoolean(
             self.HORIZON, self.tr("Draw the horizon"), defaultValue=True))
         self.addParameter(QgsProcessingParameterFeatureSink(
@@ -224,6 +155,25 @@ class Sketch(TerrainSketchAlgorithm):
                 self.addOutput(QgsProcessingOutputNumber(
                     "{0}_{1}".format(stat, key),
                     self.tr("{0}: {1}").format(corecells.TYPES[i], self.tr(what))))
+        # Beyond the thesis (issue 6).  Optional, so that runs and models that do not name
+        # them keep working (qgis_process 3.22 rejects a missing non-optional parameter).
+        view = self.parameterDefinition(self.VIEW)
+        view.setOptions(view.options() + [self.tr("Any direction (AZIMUTH)")])
+        self.addParameter(QgsProcessingParameterNumber(
+            self.AZIMUTH, self.tr("Azimuth of the viewer (degrees clockwise from north; "
+                                  "VIEW 'Any direction')"),
+            type=QgsProcessingParameterNumber.Type.Double, defaultValue=180.0, minValue=0.0,
+            maxValue=360.0, optional=True))
+        self.addParameter(QgsProcessingParameterEnum(
+            self.DEPTH_CUEING, self.tr("Depth cueing (adds the field 'depth')"),
+            options=[self.tr("Off"), self.tr("Lighter and thinner with distance"),
+                     self.tr("Lighter with distance"), self.tr("Thinner with distance")],
+            defaultValue=0, optional=True))
+        common.add_depth_detail_parameter(self)  # shared with corecells: it moves core cells
+        self.addParameter(QgsProcessingParameterEnum(
+            self.NEG_PARALLEL_SYMBOL, self.tr("Symbol of -parallel strokes"),
+            options=[self.tr("Solid line"), self.tr("Short vertical ticks (appendix C.3)")],
+            defaultValue=0, optional=True))
 
     # ------------------------------------------------------------------ processing
 
@@ -240,11 +190,17 @@ class Sketch(TerrainSketchAlgorithm):
                 self.tr("Z_FACTOR must be a number greater than 0, not {0} (1 for elevations in "
                         "metres, 0.3048 for feet).").format(z_factor))
         params = self._sketch_params(parameters, context)
+        rotated, cueing = self._beyond_the_thesis(parameters, context, params)
 
         dem, valid, info, row_spacing, col_spacing = raster_input.prepare_dem(
             dem_layer, band, z_factor, feedback)
         rating_layer = raster_input.load_raster_layer(self, parameters, self.RATING, context)
-        if rating_layer is not None:
+        if rotated is not None:
+            if rating_layer is not None:
+                feedback.pushWarning(self.tr(
+                    "RATING does not apply to a view from azimuth {0:g}: the DEM is resampled "
+                    "across that line of sight and rated anew; RATING is ignored.").format(rotated))
+        elif rating_layer is not None:
             row_rating, col_rating = raster_input.read_rating(rating_layer, dem_layer, valid,
                                                               metric, feedback, z_factor)
         else:
@@ -270,7 +226,11 @@ class Sketch(TerrainSketchAlgorithm):
             return not steps.isCanceled()
 
         try:
-            result = sketch.sketch(grid, row_rating, col_rating, params, sketch_progress)
+            if rotated is not None:
+                result = any_direction.sketch(grid, dem, valid, metric, z_factor, params,
+                                              rotated, steps)
+            else:
+                result = sketch.sketch(grid, row_rating, col_rating, params, sketch_progress)
         except Cancelled:
             raise QgsProcessingException(self.tr("Cancelled: nothing was written.")) from None
         if steps.isCanceled():
@@ -278,122 +238,123 @@ class Sketch(TerrainSketchAlgorithm):
         steps.setCurrentStep(2)
         self._report(result, params, steps)
 
-        # Everything is computed: write both outputs, each to a temporary file that replaces
-        # its destination only once both are complete (no partial output on cancel or error).
+        # Everything is computed: write both outputs.  The base class stages the sinks: they
+        # replace their destinations only when this method returns (none on cancel or error).
         fields = stroke_fields()
-        with outputs.StagedSinks(self, parameters, context) as sinks:
-            sink, strokes_id = sinks.open(self.OUTPUT_STROKES, fields,
-                                          QgsWkbTypes.Type.LineStringZ, dem_layer.crs())
-            layout_sink, layout_id = sinks.open(self.OUTPUT_LAYOUT, fields,
-                                                QgsWkbTypes.Type.LineString, layout_crs)
-            total = max(len(result.strokes), 1)
-            for n, stroke in enumerate(result.strokes):
-                attributes = [stroke.stroke_type, stroke.profile, stroke.first_cell,
-                              stroke.last_cell, stroke.n_cells, stroke.n_core,
-                              None if stroke.stroke_type == sketch.HORIZON else stroke.max_rating]
-                feature = QgsFeature(fields)
-                feature.setAttributes(attributes)
-                xyz = stroke.map_xyz
-                feature.setGeometry(QgsGeometry(QgsLineString(
-                    xyz[:, 0].tolist(), xyz[:, 1].tolist(), xyz[:, 2].tolist())))
-                sink.addFeature(feature, QgsFeatureSink.Flag.FastInsert)
-                for part in stroke.layout_parts:
-                    piece = QgsFeature(fields)
-                    piece.setAttributes(attributes)
-                    piece.setGeometry(QgsGeometry.fromPolylineXY(
-                        [QgsPointXY(x, y) for x, y in part.tolist()]))
-                    layout_sink.addFeature(piece, QgsFeatureSink.Flag.FastInsert)
-                if n % 1000 == 0:
-                    steps.setProgress(100.0 * n / total)
-                    if steps.isCanceled():
-                        raise QgsProcessingException(self.tr("Cancelled: nothing was written."))
-            if steps.isCanceled():
-                raise QgsProcessingException(self.tr("Cancelled: nothing was written."))
-            sinks.commit()
+        if cueing != style_variants.DEPTH_OFF:
+            style_variants.add_depth_field(fields)
+        sink, strokes_id = self.parameterAsSink(
+            parameters, self.OUTPUT_STROKES, context, fields, QgsWkbTypes.Type.LineStringZ,
+            dem_layer.crs())
+        if sink is None:
+            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_STROKES))
+        layout_sink, layout_id = self.parameterAsSink(
+            parameters, self.OUTPUT_LAYOUT, context, fields, QgsWkbTypes.Type.LineString,
+            layout_crs)
+        if layout_sink is None:
+            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_LAYOUT))
+        total = max(len(result.strokes), 1)
+        for n, stroke in enumerate(result.strokes):
+            attributes = [stroke.stroke_type, stroke.profile, stroke.first_cell,
+                          stroke.last_cell, stroke.n_cells, stroke.n_core,
+                          None if stroke.stroke_type == sketch.HORIZON else stroke.max_rating]
+            if cueing != style_variants.DEPTH_OFF:
+                attributes.append(stroke.depth)
+            feature = QgsFeature(fields)
+            feature.setAttributes(attributes)
+            xyz = stroke.map_xyz
+            feature.setGeometry(QgsGeometry(QgsLineString(
+                xyz[:, 0].tolist(), xyz[:, 1].tolist(), xyz[:, 2].tolist())))
+            sink.addFeature(feature, QgsFeatureSink.Flag.FastInsert)
+            for part in stroke.layout_parts:
+                piece = QgsFeature(fields)
+                piece.setAttributes(attributes)
+                piece.setGeometry(QgsGeometry.fromPolylineXY(
+                    [QgsPointXY(x, y) for x, y in part.tolist()]))
+                layout_sink.addFeature(piece, QgsFeatureSink.Flag.FastInsert)
+            if n % 1000 == 0:
+                steps.setProgress(100.0 * n / total)
+                self.check_cancelled(steps)
+        self.check_cancelled(steps)
         self._dest_ids = [strokes_id, layout_id]
 
-        results = {self.OUTPUT_STROKES: strokes_id, self.OUTPUT_LAYOUT: layout_id}
+        outputs = {self.OUTPUT_STROKES: strokes_id, self.OUTPUT_LAYOUT: layout_id}
         for i, key in enumerate(corecells.TYPE_KEYS):
             s = result.stats[i]
             values = (s.tolerance, s.n_core, s.core_share, s.n_strokes, s.n_stroke_cells)
             for (stat, _), value in zip(STAT_NAMES, values):
-                results["{0}_{1}".format(stat, key)] = value
-        return results
+                outputs["{0}_{1}".format(stat, key)] = value
+        return outputs
 
     def postProcessAlgorithm(self, context, feedback):  # noqa: N802
-        styles.style_outputs(self._dest_ids, context, feedback)
+        styles.style_outputs(self._dest_ids, context, feedback, self._renderer_for)
         return {}
 
     # ------------------------------------------------------------------ helpers
 
     def _sketch_params(self, parameters, context):
-        mode = self.parameterAsEnum(parameters, self.TOLERANCE_MODE, context)
-        draw, tolerances, left, right = [], [], [], []
-        for key in corecells.TYPE_KEYS:
-            draw.append(self.parameterAsBoolean(parameters, "DRAW_" + key, context))
-            tol = self.parameterAsDouble(parameters, "TOL_" + key, context)
-            if not math.isfinite(tol) or tol < 0:
-                raise QgsProcessingException(
-                    self.tr("TOL_{0} must be 0 or more, not {1}.").format(key, tol))
-            if mode == sketch.SHARE and tol > 100:
-                raise QgsProcessingException(self.tr(
-                    "TOL_{0} is a share of the cells in per cent and must be at most 100, not "
-                    "{1}; set TOLERANCE_MODE to 1 to give a rating value.").format(key, tol))
-            tolerances.append(tol)
-            left.append(self.parameterAsEnum(parameters, "EXTEND_LEFT_" + key, context))
-            right.append(self.parameterAsEnum(parameters, "EXTEND_RIGHT_" + key, context))
-        if not any(draw):
-            raise QgsProcessingException(self.tr(
-                "All four stroke types are switched off (DRAW_...): switch at least one on."))
-        for name in (self.VERTICAL_EXAGGERATION, self.PROFILE_SEPARATION,
-                     self.SIMPLIFY_TOLERANCE):
-            value = self.parameterAsDouble(parameters, name, context)
-            if not math.isfinite(value) or value < 0:
-                raise QgsProcessingException(
-                    self.tr("{0} must be 0 or more, not {1}.").format(name, value))
-        return sketch.SketchParams(
-            view=self.parameterAsEnum(parameters, self.VIEW, context),
-            tolerance_mode=mode, draw=tuple(draw), tolerances=tuple(tolerances),
-            extend_left=tuple(left), extend_right=tuple(right),
-            vertical_exaggeration=self.parameterAsDouble(
-                parameters, self.VERTICAL_EXAGGERATION, context),
-            separation=self.parameterAsDouble(parameters, self.PROFILE_SEPARATION, context),
+        choices = common.read_core_cell_choices(self, parameters, context)
+        vertical_exaggeration, separation, simplify_tolerance = common.read_non_negative(
+            self, parameters, context, self.VERTICAL_EXAGGERATION, self.PROFILE_SEPARATION,
+            self.SIMPLIFY_TOLERANCE)
+        return choices.sketch_params(
+            vertical_exaggeration=vertical_exaggeration, separation=separation,
             horizon=self.parameterAsBoolean(parameters, self.HORIZON, context),
             simplify_method=self.parameterAsEnum(parameters, self.SIMPLIFY_METHOD, context),
-            simplify_tolerance=self.parameterAsDouble(
-                parameters, self.SIMPLIFY_TOLERANCE, context))
+            simplify_tolerance=simplify_tolerance)
+
+    def _beyond_the_thesis(self, parameters, context, params):
+        """Issue 6's parameters: (azimuth of a rotated view or None, depth cueing option);
+        sets params' view for a cardinal azimuth and its depth-dependent detail, and the
+        outputs' style."""
+        params.depth_detail = common.read_depth_detail(self, parameters, context)
+        return (self._view_direction(parameters, context, params),
+                self._style_options(parameters, context))
+
+    def _optional_double(self, parameters, name, context, default):
+        if parameters.get(name) is None:
+            return default
+        return self.parameterAsDouble(parameters, name, context)
+
+    def _view_direction(self, parameters, context, params):
+        """The azimuth of a rotated view, or None for the four sides (a cardinal AZIMUTH with
+        VIEW 4 becomes that side's view: no resampling, and RATING applies)."""
+        self._view_text = ""
+        if params.view != self.ANY_DIRECTION:
+            return None
+        value = self._optional_double(parameters, self.AZIMUTH, context, 180.0)
+        if not (math.isfinite(value) and 0.0 <= value <= 360.0):
+            raise QgsProcessingException(self.tr(
+                "AZIMUTH must be between 0 and 360 degrees (clockwise from north, the direction "
+                "the viewer looks from), not {0}.").format(value))
+        side = azimuth.cardinal_view(value)
+        if side is not None:
+            params.view = side
+            return None
+        self._view_text = self.tr("View from azimuth {0:g} degrees").format(value)
+        params.view = views.SOUTH  # of the rotated grid
+        return azimuth.normalise(value)
+
+    def _style_options(self, parameters, context):
+        cueing = (self.parameterAsEnum(parameters, self.DEPTH_CUEING, context)
+                  if parameters.get(self.DEPTH_CUEING) is not None else style_variants.DEPTH_OFF)
+        symbol = (self.parameterAsEnum(parameters, self.NEG_PARALLEL_SYMBOL, context)
+                  if parameters.get(self.NEG_PARALLEL_SYMBOL) is not None
+                  else style_variants.NEG_PARALLEL_SOLID)
+        self._renderer_for = style_variants.renderer_for(cueing, symbol)
+        return cueing
 
     def _grid(self, layer, dem, valid, z_factor, info, row_spacing, col_spacing, context,
               feedback):
-        """The core's Grid and the layout's CRS: the DEM's own, or a UTM zone if geographic."""
-        z = np.where(valid, dem * z_factor, np.nan)
-        crs = layer.crs()
-        if crs.isValid() and crs.isGeographic():
-            extent = layer.extent()
-            lon, lat = extent.center().x(), extent.center().y()
-            zone = min(max(int((lon + 180.0) // 6.0) + 1, 1), 60)
-            epsg = (32600 if lat >= 0 else 32700) + zone
-            if abs(lat) > 84.0:  # UTM stops at 84 N / 80 S: Universal Polar Stereographic
-                epsg = 32661 if lat > 0 else 32761
-            layout_crs = QgsCoordinateReferenceSystem("EPSG:{0}".format(epsg))
-            transform = QgsCoordinateTransform(crs, layout_crs, context.transformContext())
-            corner = transform.transform(QgsPointXY(extent.xMinimum(), extent.yMinimum()))
-            centre_row = min(max(int(dem.shape[0] // 2), 0), dem.shape[0] - 1)
-            cell_width = float(np.atleast_1d(row_spacing)[centre_row])
-            feedback.pushInfo(self.tr(
-                "Geographic DEM: the layout is drawn in {0} (metres), {1:.3f} m between cells "
-                "along rows (at the central latitude) and {2:.3f} m along columns.").format(
-                    layout_crs.authid(), cell_width, col_spacing))
-            return sketch.Grid(z=z, geotransform=info.geotransform, cell_width=cell_width,
-                               cell_height=float(col_spacing), height_scale=1.0,
-                               origin=(corner.x(), corner.y())), layout_crs
-        metres = info.metres_per_unit
-        return sketch.Grid(z=z, geotransform=info.geotransform, cell_width=info.x_res,
-                           cell_height=info.y_res, height_scale=1.0 / metres), crs
+        return common.make_grid(layer, dem, valid, z_factor, info, row_spacing, col_spacing,
+                                context, feedback)
 
     def _report(self, result, params, feedback):
-        feedback.pushInfo(self.tr("View from the {0}; profile separation {1:g} map units.")
-                          .format(views.VIEW_NAMES[params.view], result.separation))
+        view_text = self._view_text or self.tr("View from the {0}").format(
+            views.VIEW_NAMES[params.view])
+        feedback.pushInfo(self.tr("{0}; profile separation {1:g} map units; lowest elevation "
+                                  "(z_min of the layout) {2:g}.")
+                          .format(view_text, result.separation, result.z_min))
         for s in result.stats:
             if not s.drawn:
                 feedback.pushInfo(self.tr("{0}: not drawn.").format(s.stroke_type))

@@ -208,8 +208,24 @@ def _(d):
     return {"INPUT": str(d / "cut.tif")}
 
 
-@case("a DEM too large for the memory", error=r"INPUT has 300000 x 300000 cells, which need "
-      r"about \d+\.\d GB of memory; this machine has .* Clip the DEM")
+def huge_vrt(d):
+    ds = gdal.GetDriverByName("VRT").Create(str(d / "huge.vrt"), 300000, 300000, 1,
+                                            gdal.GDT_Float32)
+    ds.SetGeoTransform((0, 1, 0, 0, 0, -1))
+    ds = None
+    return {"INPUT": str(d / "huge.vrt")}
+
+
+# ratecells reads and writes in strips (bounded memory, issue 5): what stops it is the file.
+@case("a DEM too large for a GeoTIFF of ratings", algorithms=("ratecells",),
+      error=r"OUTPUT: could not write '.*ratings\.tif': .*too large")
+def _(d):
+    return huge_vrt(d)
+
+
+@case("a DEM too large for the memory", algorithms=("sketch",),
+      error=r"INPUT has 300000 x 300000 cells, which need about \d+\.\d GB of memory; this "
+      r"machine has .* Clip the DEM")
 def _(d):
     ds = gdal.GetDriverByName("VRT").Create(str(d / "huge.vrt"), 300000, 300000, 1,
                                             gdal.GDT_Float32)
@@ -510,9 +526,9 @@ def _(d):
 
 
 @case("VIEW out of range", algorithms=("sketch",), error=r"VIEW \(View from\) must be one of "
-      r"0 \(South\), 1 \(West\), 2 \(North\), 3 \(East\); not 4")
+      r"0 \(South\), 1 \(West\), 2 \(North\), 3 \(East\), 4 \(.*\); not 9")
 def _(d):
-    return {"INPUT": write_raster(d / "dem.tif", terrain(8, 9)), "VIEW": 4}
+    return {"INPUT": write_raster(d / "dem.tif", terrain(8, 9)), "VIEW": 9}
 
 
 @case("two outputs on one file", algorithms=("sketch",),
@@ -710,7 +726,7 @@ def test_bad_input(name, algorithm, runner, request, tmp_path):
 
 def test_the_matrix_covers_issue_7():
     """Every case issue 7 lists is in the matrix, for both algorithms where it applies."""
-    assert len(CASES) >= 47
+    assert len(CASES) >= 48
     by_algorithm = {a: [n for n, c in CASES.items() if a in c.algorithms] for a in ALGORITHMS}
     assert len(by_algorithm["ratecells"]) >= 35 and len(by_algorithm["sketch"]) >= 42
 

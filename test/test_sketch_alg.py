@@ -353,8 +353,9 @@ class Run:
             assert s["n_cells"] == last - first + 1
             assert self.valid[d, first:last + 1].all(), "a stroke over nodata"
             if s["stroke_type"] == "horizon":
-                # the most distant profile, one feature per run of valid cells
-                assert d == self.z.shape[0] - 1 and s["max_rating"] is None
+                # the most distant profile with elevations, one feature per run of valid cells
+                assert d == np.flatnonzero(self.valid.any(axis=1))[-1]
+                assert s["max_rating"] is None
                 assert first == 0 or not self.valid[d, first - 1]
                 assert last == n - 1 or not self.valid[d, last + 1]
             pts = s["points"]
@@ -497,10 +498,11 @@ class Run:
         # the horizon is on the map whole; in the layout as far as it is visible (checked above)
         horizon = [s for s in self.strokes if s["stroke_type"] == "horizon"]
         if self.params["HORIZON"]:
-            # (a DEM whose last profile is all nodata, as in a USGS collar, has no horizon)
-            assert all(s["profile"] == n_prof - 1 for s in horizon)
-            assert bool(horizon) == bool(self.valid[n_prof - 1].any())
-            assert sum(s["n_cells"] for s in horizon) == int(self.valid[n_prof - 1].sum())
+            # (where the last profiles are all nodata, as in a USGS collar, the horizon is
+            # the farthest profile that has elevations)
+            back = np.flatnonzero(self.valid.any(axis=1))[-1]
+            assert horizon and all(s["profile"] == back for s in horizon)
+            assert sum(s["n_cells"] for s in horizon) == int(self.valid[back].sum())
         else:
             assert horizon == []
             assert not [p for p in self.layout if p["stroke_type"] == "horizon"]
@@ -528,6 +530,8 @@ def test_parameters_and_defaults_are_specs(terrain_sketch_provider):
     """SPEC section 8: the parameter names, and defaults from tables 4.2 and 4.3."""
     alg = terrain_sketch_provider.algorithm("sketch")
     names = {p.name() for p in alg.parameterDefinitions()}
+    # Issue 6's optional parameters beyond SPEC 8 (the issue wins): test_azimuth_alg.py.
+    names -= {"AZIMUTH", "DEPTH_CUEING", "DEPTH_DETAIL", "NEG_PARALLEL_SYMBOL"}
     assert names == set(defaults("d", "s", "l"))
     for name, value in defaults("d", "s", "l").items():
         if name in ("INPUT", "RATING", "OUTPUT_STROKES", "OUTPUT_LAYOUT"):
@@ -739,7 +743,8 @@ def test_rating_of_another_grid_is_refused(run_sketch, rate, shared_data, bigtuj
 
 
 @pytest.mark.parametrize("with_rating", [False, True])
-def test_cancelled_run_writes_nothing(run_sketch, rate, bigtujunga150, tmp_path, with_rating):
+def test_cancelled_run_writes_nothing(run_sketch, rate, bigtujunga150, tmp_path, monkeypatch,
+                                      with_rating):
     """Cancelled while rating, or (with RATING given) while sketching: no output file."""
     from qgis.core import QgsProcessingException
 
@@ -747,10 +752,13 @@ def test_cancelled_run_writes_nothing(run_sketch, rate, bigtujunga150, tmp_path,
     if with_rating:
         rating = str(tmp_path / "r.tif")
         rate(bigtujunga150, rating)
+    else:
+        # the NumPy kernel reports progress within a small DEM (numba only at its end)
+        monkeypatch.setenv("TERRAIN_SKETCH_KERNEL", "numpy")
     feedback = LogFeedback()
     progress = []
-
-    threshold = 40 if with_rating else 1  # rating is the first third of the progress
+    # rating is the first third of the progress, sketching the second
+    threshold = 40 if with_rating else 1
 
     def cancel_midway(p):
         progress.append(p)
@@ -763,7 +771,8 @@ def test_cancelled_run_writes_nothing(run_sketch, rate, bigtujunga150, tmp_path,
                       RATING=rating)
     with pytest.raises(QgsProcessingException, match="Cancelled"):
         run_sketch(params, feedback)
-    assert progress and max(progress) < 100
+    # stopped inside the step it was cancelled in (rating ends at a third)
+    assert progress and max(progress) < (50 if with_rating else 100 / 3 - 1e-6), progress
     assert os.listdir(tmp_path / "out") == []
 
 
