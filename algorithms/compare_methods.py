@@ -21,7 +21,6 @@ from qgis.core import (
     QgsProcessingParameterFileDestination,
     QgsWkbTypes,
 )
-from qgis.PyQt.QtCore import QVariant
 
 from ..core import compare, corecells, sketch, views
 from ..core.errors import Cancelled
@@ -29,6 +28,7 @@ from . import common_parameters as common
 from . import html_report, styles
 from .base import TerrainSketchAlgorithm
 from .sketch import stroke_fields
+from .compat import FIELD_DOUBLE, FIELD_INT, FIELD_STRING
 
 METRICS = (0, 1, 2)
 UNITS = ("m²", "m", "m")
@@ -37,21 +37,21 @@ GAP = 0.1  # between the sketches drawn side by side, a share of the DEM's width
 
 def table_fields():
     fields = QgsFields()
-    fields.append(QgsField("metric", QVariant.String, len=24))
-    fields.append(QgsField("stroke_type", QVariant.String, len=12))
-    fields.append(QgsField("tolerance", QVariant.Double))
+    fields.append(QgsField("metric", FIELD_STRING, len=24))
+    fields.append(QgsField("stroke_type", FIELD_STRING, len=12))
+    fields.append(QgsField("tolerance", FIELD_DOUBLE))
     for name in ("n_core",):
-        fields.append(QgsField(name, QVariant.Int))
-    fields.append(QgsField("core_share", QVariant.Double))
+        fields.append(QgsField(name, FIELD_INT))
+    fields.append(QgsField("core_share", FIELD_DOUBLE))
     for name in ("n_strokes", "n_cells"):
-        fields.append(QgsField(name, QVariant.Int))
-    fields.append(QgsField("cell_share", QVariant.Double))
+        fields.append(QgsField(name, FIELD_INT))
+    fields.append(QgsField("cell_share", FIELD_DOUBLE))
     return fields
 
 
 def layout_fields():
     fields = QgsFields()
-    fields.append(QgsField("metric", QVariant.String, len=24))
+    fields.append(QgsField("metric", FIELD_STRING, len=24))
     for field in stroke_fields():
         fields.append(field)
     return fields

@@ -19,12 +19,12 @@ from qgis.core import (
     QgsProcessingParameterFeatureSink,
     QgsWkbTypes,
 )
-from qgis.PyQt.QtCore import QVariant
 
 from ..core import corecell_points, corecells, views
 from . import common_parameters as common
 from . import styles
 from .base import TerrainSketchAlgorithm
+from .compat import FIELD_DOUBLE, FIELD_INT, FIELD_STRING
 
 INT_FIELDS = ("profile", "cell", "row", "col")
 RATING_FIELDS = ("elevation", "orthogonal", "parallel", "rating")
@@ -32,11 +32,11 @@ RATING_FIELDS = ("elevation", "orthogonal", "parallel", "rating")
 
 def core_cell_fields():
     fields = QgsFields()
-    fields.append(QgsField("stroke_type", QVariant.String, len=12))
+    fields.append(QgsField("stroke_type", FIELD_STRING, len=12))
     for name in INT_FIELDS:
-        fields.append(QgsField(name, QVariant.Int))
+        fields.append(QgsField(name, FIELD_INT))
     for name in RATING_FIELDS:
-        fields.append(QgsField(name, QVariant.Double))
+        fields.append(QgsField(name, FIELD_DOUBLE))
     return fields
 
 

@@ -18,19 +18,19 @@ from qgis.core import (
     QgsProcessingParameterNumber,
     QgsWkbTypes,
 )
-from qgis.PyQt.QtCore import QVariant
 
 from ..core import profiles, views
 from ..core.errors import Cancelled
 from . import common_parameters as common
 from . import styles
 from .base import TerrainSketchAlgorithm
+from .compat import FIELD_INT
 
 
 def profile_fields():
     fields = QgsFields()
     for name in ("profile", "first_cell", "last_cell"):
-        fields.append(QgsField(name, QVariant.Int))
+        fields.append(QgsField(name, FIELD_INT))
     return fields
 
 

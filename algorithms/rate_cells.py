@@ -4,6 +4,7 @@ The slow, view-independent step of the method (SPEC section 1).  The result is a
 Float64 raster on the DEM's grid: band 1 the row rating (profiles west to east), band 2 the
 column rating (profiles north to south); NaN (the bands' nodata value) where the DEM has nodata.
 """
+import contextlib
 import math
 import os
 import traceback
@@ -175,9 +176,11 @@ class RateCells(TerrainSketchAlgorithm):
             outputs.replace_with(self.OUTPUT, temporary, destination)
         except BaseException as error:
             # Close the raster before deleting it: the finished frames in the traceback still
-            # hold it (and its bands).
-            dataset = None
-            traceback.clear_frames(error.__traceback__)
+            # hold it (and its bands).  A close that fails (a full disk) must not raise from
+            # the destructor under gdal.UseExceptions() (QGIS >= 3.34).
+            with _gdal_exceptions_off():
+                dataset = None
+                traceback.clear_frames(error.__traceback__)
             _delete_dataset(driver, temporary)
             if isinstance(error, Cancelled):
                 raise QgsProcessingException(self.tr("Cancelled")) from None
@@ -341,6 +344,17 @@ def _progress(feedback, base, first, count, total):
         feedback.setProgress(100.0 * (base + 0.5 * (first + fraction * count) / total))
         return not feedback.isCanceled()
     return progress
+
+
+@contextlib.contextmanager
+def _gdal_exceptions_off():
+    """gdal.UseExceptions() suspended (GDAL >= 3.7 has ExceptionMgr; before, it is off)."""
+    manager = getattr(gdal, "ExceptionMgr", None)
+    if manager is None:
+        yield
+        return
+    with manager(useExceptions=False):
+        yield
 
 
 def _delete_dataset(driver, path):

@@ -21,12 +21,12 @@ from qgis.core import (
     QgsProcessingParameterString,
     QgsWkbTypes,
 )
-from qgis.PyQt.QtCore import QVariant
 
 from ..core import corecells, guide, views
 from . import common_parameters as common
 from . import html_report
 from .base import TerrainSketchAlgorithm
+from .compat import FIELD_DOUBLE, FIELD_INT, FIELD_STRING
 
 DEFAULT_SHARES = "0.1, 0.25, 0.5, 0.75, 0.9, 1, 1.3, 1.5, 2, 2.5, 3, 4, 5, 7.5, 10, 15, 20"
 UNITS = ("m²", "m", "m")
@@ -35,11 +35,11 @@ COLOURS = ("#000000", "#1f77b4", "#2ca02c", "#d62728")
 
 def table_fields():
     fields = QgsFields()
-    fields.append(QgsField("stroke_type", QVariant.String, len=12))
-    fields.append(QgsField("share", QVariant.Double))
-    fields.append(QgsField("tolerance", QVariant.Double))
-    fields.append(QgsField("n_core", QVariant.Int))
-    fields.append(QgsField("core_share", QVariant.Double))
+    fields.append(QgsField("stroke_type", FIELD_STRING, len=12))
+    fields.append(QgsField("share", FIELD_DOUBLE))
+    fields.append(QgsField("tolerance", FIELD_DOUBLE))
+    fields.append(QgsField("n_core", FIELD_INT))
+    fields.append(QgsField("core_share", FIELD_DOUBLE))
     return fields
 
 

@@ -515,13 +515,14 @@ def test_cancel_while_a_strip_is_written_stops_before_the_next(run_alg, write_de
     monkeypatch.setattr(rate_cells, "STRIP_CELLS", 16 * 40)
     feedback = QgsProcessingFeedback()
     real_write = gdal.Band.WriteArray
+    # The DEM first: writing it must not already cancel (QGIS 3.40 keeps that cancel).
+    dem = write_dem(tmp_path / "dem.tif", terrain(64, 40, seed=3), (0, 30, 0, 0, 0, -30), 32611)
 
     def write_then_cancel(band, *args, **kwargs):
         feedback.cancel()
         return real_write(band, *args, **kwargs)
 
     monkeypatch.setattr(gdal.Band, "WriteArray", write_then_cancel)
-    dem = write_dem(tmp_path / "dem.tif", terrain(64, 40, seed=3), (0, 30, 0, 0, 0, -30), 32611)
     (tmp_path / "out").mkdir()
     with pytest.raises(QgsProcessingException, match="Cancelled"):
         run_alg(dem, tmp_path / "out" / "r.tif", feedback=feedback)
