@@ -754,3 +754,21 @@ def test_real_dem_in_feet_warns(shared_data, via_processing_run, tmp_path):
     outcome = via_processing_run("ratecells", params)
     assert outcome.ok and not [w for w in outcome.warnings if "feet" in w]
     assert sorted(os.listdir(dem.parent)) == listing
+
+
+def test_every_algorithm_names_a_missing_dem(terrain_sketch_provider, tmp_path):
+    """The checks live in the base class, so every algorithm with a DEM gets them: a missing
+    file is named before anything else is looked at."""
+    import processing
+    from qgis.core import QgsProcessingException, QgsProcessingParameterRasterLayer
+
+    checked = []
+    for alg in terrain_sketch_provider.algorithms():
+        definition = alg.parameterDefinition("INPUT")
+        if not isinstance(definition, QgsProcessingParameterRasterLayer):
+            continue
+        with pytest.raises(QgsProcessingException, match=r"INPUT: the file '.*gone\.tif' does "
+                           r"not exist\. Give the path of an existing DEM"):
+            processing.run(alg.id(), {"INPUT": str(tmp_path / "gone.tif")})
+        checked.append(alg.name())
+    assert {"ratecells", "sketch"} <= set(checked) and len(checked) >= 4, checked
