@@ -22,8 +22,6 @@ from qgis.core import (
     QgsProcessingParameterRasterLayer,
     QgsRasterFileWriter,
 )
-from qgis.PyQt.QtCore import QCoreApplication
-from qgis.PyQt.QtGui import QIcon
 
 from ..core import rating
 from ..core.errors import Cancelled
@@ -31,7 +29,6 @@ from . import outputs, raster_input
 from .base import TerrainSketchAlgorithm
 from .raster_input import METRIC_KEYS
 
-ICON_PATH = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons", "terrain_sketch.svg")
 
 # Units of the ratings, by METRIC code.
 METRIC_UNITS = ("m2", "m", "m")
@@ -52,26 +49,11 @@ class RateCells(TerrainSketchAlgorithm):
     Z_FACTOR = "Z_FACTOR"
     OUTPUT = "OUTPUT"
 
-    def tr(self, string):
-        return QCoreApplication.translate("RateCells", string)
-
-    def createInstance(self):  # noqa: N802 (QGIS's name)
-        return RateCells()
-
     def name(self):
         return "ratecells"
 
     def displayName(self):  # noqa: N802
         return self.tr("Rate cells (row and column ratings)")
-
-    def group(self):
-        return self.tr("Terrain sketch")
-
-    def groupId(self):  # noqa: N802
-        return "terrainsketch"
-
-    def icon(self):
-        return QIcon(ICON_PATH)
 
     def tags(self):
         return self.tr("dem,terrain,sketch,profile,rating,visvalingam,effective area,"

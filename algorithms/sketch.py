@@ -25,8 +25,6 @@ from qgis.core import (
     QgsProcessingParameterNumber,
     QgsWkbTypes,
 )
-from qgis.PyQt.QtCore import QCoreApplication
-from qgis.PyQt.QtGui import QIcon
 
 from ..core import azimuth, corecells, rating, sketch, views
 from ..core.errors import Cancelled
@@ -35,7 +33,6 @@ from . import common_parameters as common
 from .base import TerrainSketchAlgorithm
 from .compat import FIELD_DOUBLE, FIELD_INT, FIELD_STRING
 from .common_parameters import TYPE_LABELS  # noqa: F401  (kept importable from here)
-from .rate_cells import ICON_PATH
 
 STAT_NAMES = (("TOLERANCE", "tolerance used"), ("N_CORE", "core cells"),
               ("CORE_SHARE", "core cells, % of valid cells"), ("N_STROKES", "p-strokes"),
@@ -78,26 +75,11 @@ class Sketch(TerrainSketchAlgorithm):
         self._renderer_for = styles.sketch_renderer_for
         self._view_text = ""
 
-    def tr(self, string):
-        return QCoreApplication.translate("Sketch", string)
-
-    def createInstance(self):  # noqa: N802 (QGIS's name)
-        return Sketch()
-
     def name(self):
         return "sketch"
 
     def displayName(self):  # noqa: N802
         return self.tr("Sketch terrain")
-
-    def group(self):
-        return self.tr("Terrain sketch")
-
-    def groupId(self):  # noqa: N802
-        return "terrainsketch"
-
-    def icon(self):
-        return QIcon(ICON_PATH)
 
     def tags(self):
         return self.tr("dem,terrain,sketch,strokes,silhouette,ridge,valley,oblique,profile,"
