@@ -363,7 +363,7 @@ def read_dem(layer, band, feedback, z_factor=1.0):
     info = check_dem(layer, band, z_factor, feedback)
     check_size(layer)
     dem, valid = read_band(layer, band)
-    summary = ValueSummary(layer, band)
+    summary = ValueSummary(layer, band, z_factor)
     summary.add(dem, valid)
     if summary.n_valid == 0:
         raise no_valid_elevations(band, layer)
@@ -465,8 +465,9 @@ class ValueSummary:
     """What the warnings about a DEM's values need, gathered strip by strip (ratecells reads
     the DEM in strips, the other algorithms at once)."""
 
-    def __init__(self, layer, band):
+    def __init__(self, layer, band, z_factor=1.0):
         self.layer = layer
+        self.z_factor = z_factor
         provider = layer.dataProvider()
         self.nodata = None
         if provider.sourceHasNoDataValue(band) and provider.useSourceNoDataValue(band):
@@ -484,9 +485,21 @@ class ValueSummary:
         if values.size:
             self.low = min(self.low, float(values.min()))
             self.high = max(self.high, float(values.max()))
+            self.check_range()
             if self.nodata is None:
                 for void in USUAL_VOIDS:
                     self.voids[void] += int(np.count_nonzero(values == void))
+
+    def check_range(self):
+        """Refuse elevations whose areas would overflow (the kernels' limit)."""
+        from ..core.rating import MAX_ELEVATION
+        extreme = max(abs(self.low), abs(self.high)) * max(self.z_factor, 1.0)
+        if extreme > MAX_ELEVATION:
+            raise QgsProcessingException(tr(
+                "INPUT holds elevations of {0:g} (after Z_FACTOR), beyond the {1:g} that can "
+                "be rated: is it an undeclared nodata value? Set the DEM's nodata value "
+                "(Layer Properties > Transparency, or gdal_edit -a_nodata).").format(
+                    self.low if abs(self.low) > abs(self.high) else self.high, MAX_ELEVATION))
 
     def relief(self):
         return self.high - self.low if self.n_valid else 0.0

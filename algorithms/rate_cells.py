@@ -184,7 +184,7 @@ class RateCells(TerrainSketchAlgorithm):
         height, width = dataset.RasterYSize, dataset.RasterXSize
         out_band = dataset.GetRasterBand(1)
         row_spacing = np.broadcast_to(np.asarray(row_spacing, dtype=np.float64), (height,))
-        summary = raster_input.ValueSummary(layer, band)
+        summary = raster_input.ValueSummary(layer, band, z_factor)
         for r0, n in _strips(height, width, out_band.GetBlockSize()[1]):
             if feedback.isCanceled():
                 raise Cancelled()

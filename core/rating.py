@@ -42,6 +42,7 @@ METRICS = (AREA, DISTANCE, DOUGLAS_PEUCKER)
 DEFAULT_CHUNK_CELLS = 2_000_000
 NUMBA_CHUNK_CELLS = 1_000_000
 KERNELS = ("numpy", "numba")
+MAX_ELEVATION = 1e100
 KERNEL_VARIABLE = "TERRAIN_SKETCH_KERNEL"
 
 
@@ -117,6 +118,12 @@ def _prepare(z, valid, spacing, metric, z_factor):
     _check_spacing(spacing)
     if not (np.isfinite(z_factor) and z_factor > 0):
         raise ValueError(f"z factor must be a positive number, got {z_factor!r}")
+    extreme = max(np.max(z, where=valid, initial=0.0), -np.min(z, where=valid, initial=0.0))
+    if extreme * max(z_factor, 1.0) > MAX_ELEVATION:
+        # Areas and distances of such values overflow to infinity, which the kernels
+        # reserve for "not a candidate".
+        raise ValueError(f"elevations beyond {MAX_ELEVATION:g} cannot be rated; "
+                         "is an undeclared nodata value in the DEM?")
     return z, valid, spacing
 
 
@@ -196,8 +203,16 @@ def _signed_area(z, a, b, c):
     """Effective area of b between a and c (flat indices), positive above the chord.
 
     Flat indices within one row differ by the cell offset, so they serve as x directly."""
-    za = z[a]
-    return 0.5 * ((z[b] - za) * (c - a) - (z[c] - za) * (b - a))
+    za, zb, zc = z.take(a), z.take(b), z.take(c)
+    # In place, with the cell offsets as floats (exact): the same operations as
+    # 0.5 * ((zb - za) * (c - a) - (zc - za) * (b - a)), without temporaries.
+    zb -= za
+    zb *= np.subtract(c, a, dtype=np.float64)
+    zc -= za
+    zc *= np.subtract(b, a, dtype=np.float64)
+    zb -= zc
+    zb *= 0.5
+    return zb
 
 
 def _distance(area, z, a, c, dx, z_factor):
@@ -229,133 +244,155 @@ def _runs(valid):
 
 
 def _block_size(n):
-    """Cells per block of the two-level minimum: gathering a block row by row costs more per
-    cell than scanning the contiguous block minima, so blocks are smaller than sqrt(n)."""
+    """Cells per block of the two-level minimum, a power of two near sqrt(n / BLOCK_RATIO):
+    an elimination scans one profile's block minima and refreshes a block or three, and a
+    block's refresh (a row gather and an argmin) costs more per cell than the scan."""
     block = 4
     while block * block * BLOCK_RATIO < n:
         block *= 2
     return block
 
 
-BLOCK_RATIO = 8
+BLOCK_RATIO = 2
 
 
 def _visvalingam(z, valid, spacing, z_factor, use_distance, report):
     n_prof, n = z.shape
+    zc = np.where(valid, z, 0.0)
+    # First areas by slicing: for a cell and its two neighbours _signed_area is exactly this.
+    area0 = np.zeros((n_prof, n))
+    inner = np.zeros((n_prof, n), dtype=bool)
+    if n >= 3:
+        inner[:, 1:-1] = valid[:, 1:-1] & valid[:, :-2] & valid[:, 2:]
+        area0[:, 1:-1] = 0.5 * ((zc[:, 1:-1] - zc[:, :-2]) * 2 - (zc[:, 2:] - zc[:, :-2]))
+        area0[~inner] = 0.0  # ends keep 0
+    cand0 = area0 != 0
     # Each step eliminates one point of every live profile.  Ordering the profiles by their
     # number of candidates (interior points of non-zero area) makes the live ones a prefix,
     # so per-step work on them is slicing rather than gathering.
-    zero_free = np.zeros((n_prof, n), dtype=bool)
-    if n >= 3:
-        inner = valid[:, 1:-1] & valid[:, :-2] & valid[:, 2:]
-        zc = np.where(valid, z, 0.0)
-        zero_free[:, 1:-1] = inner & (0.5 * ((zc[:, 1:-1] - zc[:, :-2]) * 2
-                                             - (zc[:, 2:] - zc[:, :-2])) != 0)
-    remaining = zero_free.sum(axis=1)
+    remaining = cand0.sum(axis=1)
     order = np.argsort(-remaining, kind="stable")
     remaining = remaining[order]
     row_spacing = spacing
-    z, valid, spacing = z[order], valid[order], spacing[order]
+    spacing = spacing[order]
 
     block = _block_size(n)
     n_blocks = -(-n // block)
     width = n_blocks * block
-    # Pad each row to whole blocks with invalid cells: they are never candidates.
-    zp = np.zeros((n_prof, width))
-    vp = np.zeros((n_prof, width), dtype=bool)
-    zp[:, :n] = np.where(valid, z, 0.0)
-    vp[:, :n] = valid
-    zf = zp.ravel()
-    interior, starts, _ = _runs(vp)
-    run_of = np.cumsum(starts) - 1
+
+    def padded(a, fill):  # rows in order, padded to whole blocks with never-candidates
+        p = np.full((n_prof, width), fill, dtype=a.dtype)
+        p[:, :n] = a[order]
+        return p
+
+    zf = padded(zc, 0.0).ravel()
+    vp = padded(valid, False)
+    # The signed area of each candidate; the rating of each eliminated point replaces it.
+    area = padded(area0, 0.0).ravel()
+    cand = padded(cand0, False)
+    dropped = padded(inner, False) & ~cand  # interior points of zero area: rated 0 at once
+    del zc, area0, cand0, inner
     size = zf.size
+    starts = vp.copy()
+    starts[:, 1:] &= ~vp[:, :-1]
+    # With at most one run of valid cells per profile (no nodata inside), the monotone bound
+    # is per profile and needs no lookup.
+    split = bool(n_prof) and int(starts.sum(axis=1).max()) > 1
+    run_of = np.cumsum(starts.ravel()) - 1 if split else None
+    running = np.zeros(int(run_of[-1]) + 1 if split else n_prof)
+    del starts
+
+    # Link the surviving points (ends and non-zero interior points) past the removed zeros:
+    # links[i] = (previous, next), together so that one gather fetches both.
+    keep = (vp & ~dropped).ravel()
     idx = np.arange(size)
+    links = np.empty((size, 2), dtype=np.intp)
+    prev, nxt = links[:, 0], links[:, 1]
+    prev[0] = -1
+    np.maximum.accumulate(np.where(keep, idx, -1)[:-1], out=prev[1:])
+    nxt[-1] = size
+    nxt[:-1] = np.minimum.accumulate(np.where(keep, idx, size)[:0:-1])[::-1]
+    del keep, idx
+    # Only candidates next to a removed zero have other neighbours than the adjacent cells.
+    beside = np.zeros_like(dropped)
+    beside[:, 1:] = dropped[:, :-1]
+    beside[:, :-1] |= dropped[:, 1:]
+    fix = np.flatnonzero(cand & beside)
+    del beside, dropped
+    area[fix] = _signed_area(zf, prev[fix], fix, nxt[fix])
+    cand = cand.ravel()
 
-    out = np.where(vp.ravel(), 0.0, np.nan)  # ends and zero-area points keep 0
-    inner = np.flatnonzero(interior)
-    area0 = _signed_area(zf, inner - 1, inner, inner + 1)
-    cand = inner[area0 != 0]
-
-    # Link the surviving points (ends and non-zero interior points) past the removed zeros.
-    keep = vp.ravel() & ~interior
-    keep[cand] = True
-    prev = np.maximum.accumulate(np.where(keep, idx, -1))
-    prev = np.concatenate(([-1], prev[:-1]))
-    nxt = np.minimum.accumulate(np.where(keep, idx, size)[::-1])[::-1]
-    nxt = np.concatenate((nxt[1:], [size]))
-
-    dx_cell = np.repeat(spacing, width)
-    area = np.zeros(size)
-    area[cand] = _signed_area(zf, prev[cand], cand, nxt[cand])
-    sign = np.sign(area)
-    key = np.full(size, np.inf)
+    key = np.full(size, np.inf)  # infinite for all but the live candidates
     if use_distance:
-        key[cand] = _distance(area[cand], zf, prev[cand], nxt[cand], dx_cell[cand], z_factor)
+        at = np.flatnonzero(cand)
+        key[at] = _distance(area[at], zf, prev[at], nxt[at], spacing[at // width], z_factor)
+        del at
     else:
-        key[cand] = np.abs(area[cand])
-    is_cand = np.zeros(size, dtype=bool)
-    is_cand[cand] = True
-    keys3 = key.reshape(n_prof, n_blocks, block)
-    block_min = keys3.min(axis=2)
-    flat_block_min = block_min.ravel()
-    flat_keys = key.reshape(-1, block)
-    running = np.zeros(int(run_of[-1]) + 1 if size else 0)
+        np.abs(area, out=key, where=cand)
+    del cand
+    # Two-level minimum: each block keeps its least key and where it lies (lowest first).
+    block_keys = key.reshape(-1, block)
+    block_arg = block_keys.argmin(axis=1)
+    block_min = np.take_along_axis(block_keys, block_arg[:, None], axis=1)[:, 0]
+    row_block_min = block_min.reshape(n_prof, n_blocks)
 
     neg_remaining = -remaining
     steps = int(remaining[0]) if n_prof else 0
-    all_rows = np.arange(n_prof)
+    first_block = np.arange(n_prof) * n_blocks
     for step in range(steps):
         if step % 64 == 0:
             report(step / max(steps, 1))
         live = int(np.searchsorted(neg_remaining, -step, side="left"))
-        rows = all_rows[:live]
-        blk = block_min[:live].argmin(axis=1)
-        row_block = rows * n_blocks + blk
-        # One index into a (blocks, block) view takes NumPy's fast row-gather path.
-        off = flat_keys.take(row_block, axis=0).argmin(axis=1)
-        b = row_block * block + off
+        row_block = first_block[:live] + row_block_min[:live].argmin(axis=1)
+        b = row_block * block + block_arg[row_block]
         # Monotone rule, per run of valid cells.
-        run = run_of[b]
-        rated = sign[b] * np.maximum(key[b], running[run])
+        run = run_of[b] if split else slice(0, live)
+        rated = np.sign(area[b]) * np.maximum(block_min[row_block], running[run])
         running[run] = np.abs(rated)
-        out[b] = rated
+        area[b] = rated
         key[b] = np.inf
-        is_cand[b] = False
-        a, c = prev[b], nxt[b]
+        neighbours = links.take(b, axis=0)
+        a, c = neighbours[:, 0], neighbours[:, 1]
         nxt[a] = c
         prev[c] = a
-        # Recompute the two neighbours (ends are no candidates and stay at infinity).
-        nb = np.concatenate((a, c))
-        neighbour = is_cand[nb]
-        nb = nb[neighbour]
-        nb_prev, nb_next = prev[nb], nxt[nb]
+        # Recompute the two neighbours that are candidates (ends and eliminated points have
+        # infinite keys); nb interleaves them, a then c for each profile.
+        nb = neighbours.ravel()
+        old_key = key[nb]
+        neighbour = old_key != np.inf
+        nb, old_key = nb[neighbour], old_key[neighbour]
+        nb_links = links.take(nb, axis=0)
+        nb_prev, nb_next = nb_links[:, 0], nb_links[:, 1]
         new_area = _signed_area(zf, nb_prev, nb, nb_next)
-        sign[nb] = np.sign(new_area)
+        area[nb] = new_area
         if use_distance:
-            new_key = _distance(new_area, zf, nb_prev, nb_next, dx_cell[nb], z_factor)
+            new_key = _distance(new_area, zf, nb_prev, nb_next, spacing[nb // width], z_factor)
         else:
             new_key = np.abs(new_area)
-        old_key = key[nb]
         key[nb] = new_key
-        # Blocks other than b's (refreshed below): lower the minimum, or recompute it when
-        # the old key was the minimum and has risen.  a and c never share such a block (b
-        # lies between them), so the writes below never collide.
+        # Refresh b's block and the other blocks the neighbours lie in (a and c never share
+        # one, b lies between them; profiles never share blocks, so no block comes twice).
         nb_block = nb // block
-        other = nb_block != np.concatenate((row_block, row_block))[neighbour]
-        nb_block, new_key, old_key = nb_block[other], new_key[other], old_key[other]
-        current = flat_block_min[nb_block]
-        flat_block_min[nb_block] = np.minimum(current, new_key)
-        stale = (old_key == current) & (new_key > old_key)
-        if stale.any():
-            redo = nb_block[stale]
-            flat_block_min[redo] = flat_keys.take(redo, axis=0).min(axis=1)
-        flat_block_min[row_block] = flat_keys.take(row_block, axis=0).min(axis=1)
+        other = nb_block != np.repeat(row_block, 2)[neighbour]
+        _refresh_blocks(block_keys, np.concatenate((row_block, nb_block[other])),
+                        block_min, block_arg)
 
-    ratings = np.empty((n_prof, n))
-    ratings[order] = out.reshape(n_prof, width)[:, :n]
+    area[~vp.ravel()] = np.nan
+    # Back to the callers' order: a row gather with the inverse permutation.
+    inverse = np.empty_like(order)
+    inverse[order] = np.arange(n_prof)
+    ratings = area.reshape(n_prof, width).take(inverse, axis=0)[:, :n]
     if not use_distance:
         ratings *= row_spacing[:, None] * z_factor
     return ratings
+
+
+def _refresh_blocks(block_keys, blocks, block_min, block_arg):
+    """Recompute the least key of each of ``blocks`` and where it lies."""
+    keys = block_keys.take(blocks, axis=0)
+    arg = keys.argmin(axis=1)
+    block_arg[blocks] = arg
+    block_min[blocks] = keys.ravel().take(np.arange(blocks.size) * keys.shape[1] + arg)
 
 
 def _douglas_peucker(z, valid, spacing, z_factor, report):

@@ -1,9 +1,9 @@
 """Compiled rating kernels (numba), giving the same ratings as rating.py bit for bit.
 
 Imported only when numba is importable.  Each profile is rated on its own, profiles in
-parallel threads.  Visvalingam keeps one binary heap of (metric, index) per run of valid cells
-with lazy deletion; ordering by (metric, index) is the tie rule, lowest index first.  The
-arithmetic is written in the same order as the NumPy kernel so every rating is identical.
+parallel threads.  Visvalingam finds the least metric of a run of valid cells through block
+minima, lowest index first on ties, like the NumPy kernel.  The arithmetic is written in the
+same order as the NumPy kernel so every rating is identical.
 """
 import numba
 import numpy as np
@@ -37,113 +37,99 @@ def _dist(area, z, a, c, dx, zf):
     return (np.abs(2.0 * area) / g * dx * zf) / np.sqrt(along * along + up * up)
 
 
-@numba.njit(cache=True, inline="always")
-def _less(k1, i1, k2, i2):
-    return k1 < k2 or (k1 == k2 and i1 < i2)
-
-
 @numba.njit(cache=True)
-def _push(hk, hi, size, k, i):
-    pos = size
-    while pos > 0:
-        parent = (pos - 1) >> 1
-        if _less(k, i, hk[parent], hi[parent]):
-            hk[pos] = hk[parent]
-            hi[pos] = hi[parent]
-            pos = parent
-        else:
-            break
-    hk[pos] = k
-    hi[pos] = i
-    return size + 1
-
-
-@numba.njit(cache=True)
-def _pop(hk, hi, size):
-    """Remove the top; returns the new size (the top was read by the caller)."""
-    size -= 1
-    k = hk[size]
-    i = hi[size]
-    pos = 0
-    while True:
-        child = 2 * pos + 1
-        if child >= size:
-            break
-        if child + 1 < size and _less(hk[child + 1], hi[child + 1], hk[child], hi[child]):
-            child += 1
-        if _less(hk[child], hi[child], k, i):
-            hk[pos] = hk[child]
-            hi[pos] = hi[child]
-            pos = child
-        else:
-            break
-    if size > 0:
-        hk[pos] = k
-        hi[pos] = i
-    return size
+def _block_min(key, start, stop):
+    least = np.inf
+    for j in range(start, stop):
+        if key[j] < least:
+            least = key[j]
+    return least
 
 
 @numba.njit(cache=True)
 def _vw_run(z, lo, hi, dx, zf, use_distance, out):
-    """Rate the run of valid cells z[lo..hi] of one profile into out (unscaled areas)."""
+    """Rate the run of valid cells z[lo..hi] of one profile into out (unscaled areas).
+
+    The least key is found through a two-level minimum, as in rating._visvalingam: blocks of
+    about sqrt(n) cells keep their least key, so an elimination scans the block minima and
+    one block (lowest index first on ties), with no branches that mispredict as a heap's do.
+    """
     for i in range(lo, hi + 1):
         out[i] = 0.0
     n = hi - lo + 1
     if n < 3:
         return
-    # Points of zero area go first, all at once, with rating 0 (see rating.py).
-    keep = np.ones(n, dtype=np.bool_)
-    for i in range(lo + 1, hi):
-        if _area(z, i - 1, i, i + 1) == 0:
-            keep[i - lo] = False
+    zr = z[lo:hi + 1]
+    # Points of zero area go first, all at once, with rating 0 (see rating.py); the others
+    # are linked past them.
     prev = np.empty(n, dtype=np.int64)
     nxt = np.empty(n, dtype=np.int64)
-    last = lo
-    for i in range(lo + 1, hi + 1):
-        if keep[i - lo]:
-            prev[i - lo] = last
-            nxt[last - lo] = i
-            last = i
-    key = np.empty(n, dtype=np.float64)
-    sign = np.zeros(n, dtype=np.float64)
-    alive = np.zeros(n, dtype=np.bool_)
-    hk = np.empty(3 * n, dtype=np.float64)
-    hidx = np.empty(3 * n, dtype=np.int64)
-    size = 0
-    for i in range(lo + 1, hi):
-        if keep[i - lo]:
-            a = prev[i - lo]
-            c = nxt[i - lo]
-            ar = _area(z, a, i, c)
-            sign[i - lo] = np.sign(ar)
-            k = _dist(ar, z, a, c, dx, zf) if use_distance else np.abs(ar)
-            key[i - lo] = k
-            alive[i - lo] = True
-            size = _push(hk, hidx, size, k, i)
+    last = 0
+    for j in range(1, n):
+        if j == n - 1 or _area(zr, j - 1, j, j + 1) != 0:
+            prev[j] = last
+            nxt[last] = j
+            last = j
+    key = np.full(n, np.inf)  # infinite for ends and eliminated points
+    sign = np.zeros(n)
+    count = 0
+    j = nxt[0]
+    while j != n - 1:
+        a = prev[j]
+        c = nxt[j]
+        ar = _area(zr, a, j, c)
+        sign[j] = np.sign(ar)
+        key[j] = _dist(ar, zr, a, c, dx, zf) if use_distance else np.abs(ar)
+        count += 1
+        j = c
+    block = 8
+    while block * block < n:
+        block *= 2
+    n_blocks = (n + block - 1) // block
+    block_min = np.empty(n_blocks)
+    for k in range(n_blocks):
+        block_min[k] = _block_min(key, k * block, min(n, k * block + block))
     running = 0.0
-    while size > 0:
-        k = hk[0]
-        b = hidx[0]
-        size = _pop(hk, hidx, size)
-        if not alive[b - lo] or key[b - lo] != k:
-            continue
-        rated = sign[b - lo] * (k if k > running else running)
+    for _ in range(count):
+        least = np.inf
+        blk = 0
+        for k in range(n_blocks):
+            if block_min[k] < least:
+                least = block_min[k]
+                blk = k
+        if least == np.inf:
+            break  # only if keys overflowed, which rating._prepare rules out
+        start = blk * block
+        stop = min(n, start + block)
+        b = start
+        while b < stop - 1 and key[b] != least:
+            b += 1
+        rated = sign[b] * (least if least > running else running)
         running = np.abs(rated)
-        out[b] = rated
-        alive[b - lo] = False
-        a = prev[b - lo]
-        c = nxt[b - lo]
-        nxt[a - lo] = c
-        prev[c - lo] = a
+        out[lo + b] = rated
+        key[b] = np.inf
+        a = prev[b]
+        c = nxt[b]
+        nxt[a] = c
+        prev[c] = a
         for m in (a, c):
-            if alive[m - lo]:
-                mp = prev[m - lo]
-                mn = nxt[m - lo]
-                ar = _area(z, mp, m, mn)
-                sign[m - lo] = np.sign(ar)
-                k2 = _dist(ar, z, mp, mn, dx, zf) if use_distance else np.abs(ar)
-                key[m - lo] = k2
-                size = _push(hk, hidx, size, k2, m)
+            old = key[m]
+            if old == np.inf:
+                continue  # an end
+            mp = prev[m]
+            mn = nxt[m]
+            ar = _area(zr, mp, m, mn)
+            sign[m] = np.sign(ar)
+            k2 = _dist(ar, zr, mp, mn, dx, zf) if use_distance else np.abs(ar)
+            key[m] = k2
+            other = m // block
+            if other != blk:
+                if k2 < block_min[other]:
+                    block_min[other] = k2
+                elif old == block_min[other] and k2 > old:
+                    block_min[other] = _block_min(key, other * block,
+                                                  min(n, other * block + block))
+        block_min[blk] = _block_min(key, start, stop)
 
 
 @numba.njit(cache=True)

@@ -267,6 +267,15 @@ def _(d):
     return {"INPUT": write_raster(d / "dem.tif", terrain(8, 9)), "BAND": 0}
 
 
+@case("elevations beyond what can be rated (an undeclared nodata of 1e300)",
+      error=r"INPUT holds elevations of 1e\+300 \(after Z_FACTOR\), beyond the 1e\+100 that "
+      r"can be rated: is it an undeclared nodata value")
+def _(d):
+    z = terrain(8, 9)
+    z[3, 4] = 1e300
+    return {"INPUT": write_raster(d / "dem.tif", z, gdal_type=gdal.GDT_Float64)}
+
+
 MULTI = [terrain(9, 11, seed=s) + 1000 * s for s in range(3)]
 
 

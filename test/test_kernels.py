@@ -80,3 +80,31 @@ def test_cancel_stops_each_kernel(kernel):
     with pytest.raises(rating.Cancelled):
         rating.rate_dem(z, progress=progress, kernel=kernel, chunk_cells=20_000)
     assert len(calls) == 3
+
+
+@pytest.mark.parametrize("holes", [False, True])
+def test_long_profiles_with_plateaus_identical(holes):
+    """Profiles long enough for many blocks in both kernels' two-level minima, from integer
+    random walks: many ties, flats and exact zeros that appear late in the elimination."""
+    rng = np.random.default_rng(7 + holes)
+    z = np.cumsum(rng.integers(-1, 2, (6, 5000)), axis=1).astype(float)
+    if holes:
+        z[rng.random(z.shape) < 0.01] = np.nan
+    for metric in (rating.AREA, rating.DISTANCE):
+        a, b = both(z, metric=metric, spacing=30.0)
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("kernel", ["numpy", "numba"])
+def test_long_profile_matches_the_reference(kernel):
+    import reference
+    rng = np.random.default_rng(11)
+    z = np.cumsum(rng.integers(-2, 3, 700), axis=0).astype(float)
+    z[[100, 101, 350]] = np.nan
+    for metric in (rating.AREA, rating.DISTANCE):
+        ours = rating.rate_profiles(z[None, :], metric=metric, spacing=2.0, kernel=kernel)[0]
+        want = np.array(reference.rate_profile(z, metric, spacing=2.0))
+        if metric == rating.AREA:  # exact; distances round differently in the reference
+            np.testing.assert_array_equal(ours, want)
+        else:
+            np.testing.assert_allclose(ours, want, rtol=1e-12, atol=0)

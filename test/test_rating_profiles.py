@@ -326,3 +326,15 @@ def test_progress_fractions_and_cancel():
         rating.rate_profiles(z, metric=AREA, progress=lambda f: False)
     with pytest.raises(Cancelled):
         rating.rate_dem(z, metric=DP, progress=lambda f: False)
+
+
+def test_elevations_that_would_overflow_are_refused():
+    with pytest.raises(ValueError, match="elevations beyond 1e\\+100"):
+        rating.rate_profiles(np.array([[0.0, 1e200, 0.0]]))
+    with pytest.raises(ValueError, match="elevations beyond"):
+        rating.rate_profiles(np.array([[0.0, 1e99, 0.0]]), z_factor=20.0)
+    # Invalid cells may hold anything.
+    z = np.array([[0.0, 2.0, 0.0, 1e300]])
+    valid = np.array([[True, True, True, False]])
+    np.testing.assert_array_equal(rating.rate_profiles(z, valid),
+                                  [[0.0, 2.0, 0.0, np.nan]])
