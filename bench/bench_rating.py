@@ -17,6 +17,7 @@ otherwise seeded synthetic fractal surfaces (said in the output).
 
 Usage: bench_rating.py [--quick]   (--quick: sizes up to 2000, no 4000 x 4000 runs)
 """
+import importlib.util
 import json
 import os
 import subprocess
@@ -27,12 +28,25 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "build" / "pkg"))
 SHARED = REPO.parent / "shared" / "data" / "real"
 
+
+def _import_checkout():
+    """The checkout as the package terrain_sketch, whatever its folder is named (a fresh
+    clone need not have run the tests, which link it under build/pkg)."""
+    if "terrain_sketch" not in sys.modules:
+        spec = importlib.util.spec_from_file_location(
+            "terrain_sketch", REPO / "__init__.py", submodule_search_locations=[str(REPO)])
+        package = importlib.util.module_from_spec(spec)
+        sys.modules["terrain_sketch"] = package
+        spec.loader.exec_module(package)
+
+
+_import_checkout()
 from terrain_sketch.core import rating, sketch  # noqa: E402
 
 SPACING = 90.0
+REPEAT = 5  # best of, for the 1000 x 1000 timings
 
 
 def synthetic_dem(size, seed=0):
@@ -137,7 +151,8 @@ def main():
     dem, what = load_dem(1000)
     print(f"Terrain Sketch benchmark ({'quick' if quick else 'full'}); "
           f"kernels: {', '.join(kernels())}")
-    print(f"\n1. Rating 1000 x 1000 both ways (2000 profiles), best of 3. DEM: {what}")
+    print(f"\n1. Rating 1000 x 1000 both ways (2000 profiles), best of {REPEAT}, taken in turn. "
+          f"DEM: {what}")
     try:
         from simplification.cutil import simplify_coords_vw_idx
     except ImportError:
@@ -153,12 +168,19 @@ def main():
 
     if "numba" in kernels():
         rate(dem[:50, :50], "numba")  # compile outside the timing
-    t_peer = best_of(peer, 3)
+    # In turn rather than one after the other, so that a slow spell of a shared machine
+    # falls on all of them.
+    runs = {"peer": peer, **{kernel: (lambda k=kernel: rate(dem, k)) for kernel in kernels()}}
+    times = {name: [] for name in runs}
+    for _ in range(REPEAT):
+        for name, fn in runs.items():
+            times[name].append(best_of(fn, 1))
+    t_peer = min(times["peer"])
     print(f"  {'what':<44} {'seconds':>9} {'x peer':>8}")
     row("simplification (Rust), one tolerance", t_peer, t_peer)
     for kernel in kernels():
-        row(f"terrain_sketch {kernel}, all tolerances", best_of(lambda: rate(dem, kernel), 3),
-            t_peer, "target <= 3x" if kernel == "numpy" else "target <= 1x")
+        row(f"terrain_sketch {kernel}, all tolerances", min(times[kernel]), t_peer,
+            "target <= 3x" if kernel == "numpy" else "target <= 1x")
 
     print("\n2. Sketch from a cached rating, 1000 x 1000, best of 3")
     row_rating, col_rating = rating.rate_dem(dem, row_spacing=SPACING, col_spacing=SPACING)
