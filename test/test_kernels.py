@@ -7,6 +7,12 @@ from terrain_sketch.core import rating
 numba = pytest.importorskip("numba", reason="the numba kernel needs numba (python3-numba)")
 
 
+def assert_bits_equal(a, b):
+    """Bit for bit: also the sign of zeros and the NaNs, which assert_array_equal lets pass."""
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
+
+
 def both(z, **kw):
     return (rating.rate_profiles(z, kernel="numpy", **kw),
             rating.rate_profiles(z, kernel="numba", **kw))
@@ -24,7 +30,7 @@ def test_random_profiles_identical(metric, kind):
             z[rng.random(z.shape) < 0.2] = np.nan
         spacing = rng.uniform(0.5, 40.0, z.shape[0])
         a, b = both(z, metric=metric, spacing=spacing, z_factor=float(rng.uniform(0.2, 3)))
-        np.testing.assert_array_equal(a, b)
+        assert_bits_equal(a, b)
 
 
 @pytest.mark.parametrize("metric", rating.METRICS)
@@ -42,7 +48,7 @@ def test_real_dems_identical(shared_data, metric):
         b = rating.rate_dem(z, metric=metric, row_spacing=spacing, col_spacing=30.0,
                             z_factor=z_factor, kernel="numba")
         for x, y in zip(a, b):
-            np.testing.assert_array_equal(x, y)
+            assert_bits_equal(x, y)
 
 
 def test_kernel_chosen_by_environment(monkeypatch):
@@ -92,7 +98,7 @@ def test_long_profiles_with_plateaus_identical(holes):
         z[rng.random(z.shape) < 0.01] = np.nan
     for metric in (rating.AREA, rating.DISTANCE):
         a, b = both(z, metric=metric, spacing=30.0)
-        np.testing.assert_array_equal(a, b)
+        assert_bits_equal(a, b)
 
 
 @pytest.mark.parametrize("kernel", ["numpy", "numba"])
