@@ -37,8 +37,8 @@ BAND_DESCRIPTIONS = ("Row rating (profiles west to east)",
                      "Column rating (profiles north to south)")
 
 # Cells of the DEM read and rated at a time (a strip of whole rows or whole columns): the
-# memory ratecells needs beyond QGIS's own is a strip's, whatever the DEM's size, about 220
-# bytes a cell with the NumPy kernel and 65 with numba (measured; README "Memory and speed").
+# memory ratecells needs beyond QGIS's own is a strip's, whatever the DEM's size, about 90
+# bytes a cell with the NumPy kernel and 55 with numba (measured; README "Memory and speed").
 STRIP_CELLS = 1_000_000
 
 

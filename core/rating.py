@@ -36,9 +36,9 @@ from .errors import Cancelled
 AREA, DISTANCE, DOUGLAS_PEUCKER = 0, 1, 2
 METRICS = (AREA, DISTANCE, DOUGLAS_PEUCKER)
 
-# Cells handled in one chunk of profiles: bounds the working memory (measured: about 180 bytes
-# a cell for the NumPy kernel, 26 for numba) and, for the compiled kernel, the time between
-# two progress reports.
+# Cells handled in one chunk of profiles: bounds the working memory (measured: about 80 bytes
+# a cell for the NumPy kernel, 22 for numba, the output included) and, for the compiled
+# kernel, the time between two progress reports.
 DEFAULT_CHUNK_CELLS = 2_000_000
 NUMBA_CHUNK_CELLS = 1_000_000
 KERNELS = ("numpy", "numba")
