@@ -130,7 +130,10 @@ def sketch(grid, row_rating, col_rating, params, progress=None):
         drawn_y = np.vstack((drawn_y, edge_y))
         valid_view = np.vstack((valid_view, edge >= 0))
     report(0.05)
-    t0, t1 = layout.visible_intervals(drawn_y, valid_view)
+    # Hidden lines are the longest step on a big DEM: report (and cancel) within it.
+    t0, t1 = layout.visible_intervals(
+        drawn_y, valid_view,
+        progress=None if progress is None else lambda f: progress(0.05 + 0.25 * f))
     report(0.3)
 
     result = SketchResult(separation=separation, z_min=z_min)

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from terrain_sketch.core import corecells, rating, sketch, strokes, views
+from terrain_sketch.core.errors import Cancelled
 
 NONE, MINIMAL, FULL = strokes.NONE, strokes.MINIMAL, strokes.FULL
 
@@ -286,3 +287,23 @@ def test_horizon_is_the_farthest_profile_with_elevations():
     assert [(s.profile, s.first_cell, s.last_cell) for s in horizon] == [(10, 3, 9)]
     y_row1 = 12 * 10.0 - 1.5 * 10.0  # centre of row 1 on the map
     assert np.allclose(horizon[0].map_xyz[:, 1], y_row1)
+
+
+def test_progress_moves_through_the_hidden_lines_and_cancels_there():
+    """The hidden-line pass is the sketch's longest step on a big DEM: its progress lies
+    between 5 % and 30 %, and a cancel there stops the sketch."""
+    rng = np.random.default_rng(5)
+    z = np.cumsum(rng.normal(0, 3, (300, 40)), axis=0)
+    row, col = rating.rate_dem(z, row_spacing=30.0, col_spacing=30.0)
+    params = sketch.SketchParams(view=views.SOUTH, tolerance_mode=sketch.VALUE,
+                                 tolerances=(1e4,) * 4)
+    seen = []
+    sketch.sketch(grid_for(z, 30.0), row, col, params, progress=seen.append)
+    inside = [f for f in seen if 0.05 < f < 0.3]
+    assert len(inside) >= 10 and inside == sorted(inside)
+
+    def cancel_in_hidden_lines(fraction):
+        return not 0.1 < fraction < 0.3
+
+    with pytest.raises(Cancelled):
+        sketch.sketch(grid_for(z, 30.0), row, col, params, progress=cancel_in_hidden_lines)
