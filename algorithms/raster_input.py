@@ -645,6 +645,12 @@ def spacing_in_metres(layer, info, feedback):
                 row_spacing, col_spacing))
     if not (row_spacing > 0 and col_spacing > 0):
         raise QgsProcessingException(tr("The DEM's cell size is not positive."))
+    from ..core.rating import MAX_ELEVATION
+    if max(row_spacing, col_spacing) > MAX_ELEVATION:
+        raise QgsProcessingException(tr(
+            "INPUT's cells are {0:g} m wide, beyond the {1:g} m that can be rated: its "
+            "georeferencing is wrong. Fix the geotransform (gdal_edit -a_ullr) or assign the "
+            "right CRS.").format(max(row_spacing, col_spacing), MAX_ELEVATION))
     return row_spacing, col_spacing
 
 

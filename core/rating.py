@@ -42,6 +42,8 @@ METRICS = (AREA, DISTANCE, DOUGLAS_PEUCKER)
 DEFAULT_CHUNK_CELLS = 2_000_000
 NUMBA_CHUNK_CELLS = 1_000_000
 KERNELS = ("numpy", "numba")
+# Largest elevation (times the z factor) and spacing rated: beyond, areas and distances could
+# overflow to the infinity (or NaN) the kernels reserve for "not a candidate".
 MAX_ELEVATION = 1e100
 KERNEL_VARIABLE = "TERRAIN_SKETCH_KERNEL"
 
@@ -130,6 +132,9 @@ def _prepare(z, valid, spacing, metric, z_factor):
 def _check_spacing(spacing):
     if not np.all(np.isfinite(spacing) & (spacing > 0)):
         raise ValueError("spacing must be positive and finite")
+    if np.any(spacing > MAX_ELEVATION):
+        # Chords and distances of such spacings overflow (see MAX_ELEVATION).
+        raise ValueError(f"spacing beyond {MAX_ELEVATION:g} m cannot be rated")
 
 
 def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells, kernel):
@@ -267,6 +272,7 @@ def _visvalingam(z, valid, spacing, z_factor, use_distance, report):
         area0[:, 1:-1] = 0.5 * ((zc[:, 1:-1] - zc[:, :-2]) * 2 - (zc[:, 2:] - zc[:, :-2]))
         area0[~inner] = 0.0  # ends keep 0
     cand0 = area0 != 0
+    area0[~cand0] = 0.0  # no -0.0: a point of zero area is rated +0 (as by the numba kernel)
     # Each step eliminates one point of every live profile.  Ordering the profiles by their
     # number of candidates (interior points of non-zero area) makes the live ones a prefix,
     # so per-step work on them is slicing rather than gathering.

@@ -15,6 +15,16 @@ def _area(z, a, b, c):
     return 0.5 * ((z[b] - za) * (c - a) - (z[c] - za) * (b - a))
 
 
+@numba.njit(cache=True, inline="always")
+def _sign(x):
+    """As np.sign in NumPy: +0.0 for both zeros (numba's np.sign keeps -0.0)."""
+    if x > 0:
+        return 1.0
+    if x < 0:
+        return -1.0
+    return 0.0
+
+
 @numba.njit(cache=True)
 def _gcd(a, b):
     a = abs(a)
@@ -78,7 +88,7 @@ def _vw_run(z, lo, hi, dx, zf, use_distance, out):
         a = prev[j]
         c = nxt[j]
         ar = _area(zr, a, j, c)
-        sign[j] = np.sign(ar)
+        sign[j] = _sign(ar)
         key[j] = _dist(ar, zr, a, c, dx, zf) if use_distance else np.abs(ar)
         count += 1
         j = c
@@ -104,6 +114,8 @@ def _vw_run(z, lo, hi, dx, zf, use_distance, out):
         b = start
         while b < stop - 1 and key[b] != least:
             b += 1
+        if key[b] != least:
+            break  # a stale block minimum (NaN keys): stop rather than unlink a wrong cell
         rated = sign[b] * (least if least > running else running)
         running = np.abs(rated)
         out[lo + b] = rated
@@ -119,7 +131,7 @@ def _vw_run(z, lo, hi, dx, zf, use_distance, out):
             mp = prev[m]
             mn = nxt[m]
             ar = _area(zr, mp, m, mn)
-            sign[m] = np.sign(ar)
+            sign[m] = _sign(ar)
             k2 = _dist(ar, zr, mp, mn, dx, zf) if use_distance else np.abs(ar)
             key[m] = k2
             other = m // block
@@ -167,7 +179,7 @@ def _dp_run(z, lo, hi, dx, zf, out):
             continue  # a straight section: its points stay at 0
         offset = _dist(best_area, z, a, c, dx, zf)
         mag = offset if offset < parent else parent
-        out[split] = np.sign(best_area) * mag
+        out[split] = _sign(best_area) * mag
         if split - a >= 2:
             s_lo[top] = a
             s_hi[top] = split

@@ -276,6 +276,14 @@ def _(d):
     return {"INPUT": write_raster(d / "dem.tif", z, gdal_type=gdal.GDT_Float64)}
 
 
+@case("cells wider than can be rated (a broken geotransform)",
+      error=r"INPUT's cells are 1e\+120 m wide, beyond the 1e\+100 m that can be rated: its "
+      r"georeferencing is wrong")
+def _(d):
+    return {"INPUT": write_raster(d / "dem.tif", terrain(8, 9),
+                                  geotransform=(0, 1e120, 0, 0, 0, -1e120))}
+
+
 MULTI = [terrain(9, 11, seed=s) + 1000 * s for s in range(3)]
 
 

@@ -114,3 +114,13 @@ def test_long_profile_matches_the_reference(kernel):
             np.testing.assert_array_equal(ours, want)
         else:
             np.testing.assert_allclose(ours, want, rtol=1e-12, atol=0)
+
+
+def test_zeros_are_rated_plus_zero_by_both_kernels():
+    """-0.0 elevations and areas that round to -0.0 (subnormals) give +0 ratings in both
+    kernels, as NumPy's sign gives (numba's own np.sign keeps -0.0)."""
+    for z in ([[0.0, -0.0, 0.0]], [[0.0, 0.0, 5e-324]], [[0.0, -0.0, -0.0, -0.0, -1.0, 0.0]]):
+        for metric in rating.METRICS:
+            a, b = both(np.array(z), metric=metric)
+            assert_bits_equal(a, b)
+            assert not np.signbit(a[a == 0]).any()

@@ -333,6 +333,8 @@ def test_elevations_that_would_overflow_are_refused():
         rating.rate_profiles(np.array([[0.0, 1e200, 0.0]]))
     with pytest.raises(ValueError, match="elevations beyond"):
         rating.rate_profiles(np.array([[0.0, 1e99, 0.0]]), z_factor=20.0)
+    with pytest.raises(ValueError, match="spacing beyond 1e\\+100 m"):
+        rating.rate_profiles(np.array([[9.0, 0.0, 9.0]]), metric=rating.DISTANCE, spacing=1e208)
     # Invalid cells may hold anything.
     z = np.array([[0.0, 2.0, 0.0, 1e300]])
     valid = np.array([[True, True, True, False]])
