@@ -34,7 +34,7 @@ help:
 	@echo "make bench  - run the rating benchmark"
 	@echo "make package - the plugin zip for QGIS's Install from ZIP (in dist/)"
 	@echo "make gallery - remake the README's pictures (docs/gallery/) from the sample DEM"
-	@echo "make clean  - remove build/ and .venv/"
+	@echo "make clean  - remove build/, dist/, .venv/ and the caches"
 
 deps:
 	@missing=""; \
@@ -84,7 +84,8 @@ bench: $(BENCH_STAMP)
 	$(VENV_PYTHON) bench/bench_rating.py $(BENCH_ARGS)
 
 clean:
-	rm -rf build $(VENV) .pytest_cache .hypothesis
+	rm -rf build $(DIST_DIR) $(VENV) .pytest_cache .hypothesis test/.hypothesis
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +
 
 # The cartographer's toolkit (issue 4): the plugin zip and the README's gallery.
 .PHONY: package gallery
