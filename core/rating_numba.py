@@ -74,6 +74,8 @@ def _vw_run(z, lo, hi, dx, zf, use_distance, out):
     # are linked past them.
     prev = np.empty(n, dtype=np.int64)
     nxt = np.empty(n, dtype=np.int64)
+    prev[0] = 0  # the ends' outer links are never followed; set, not left to chance
+    nxt[n - 1] = n - 1
     last = 0
     for j in range(1, n):
         if j == n - 1 or _area(zr, j - 1, j, j + 1) != 0:
