@@ -20,6 +20,7 @@ from qgis.core import (
 )
 from qgis.PyQt.QtCore import QCoreApplication
 
+from ..core.rating import LARGEST_RATABLE
 from ..core.spacing import geographic_spacing
 
 # Names of the METRIC codes, in SPEC order (the core uses the same numbers).
@@ -492,14 +493,13 @@ class ValueSummary:
 
     def check_range(self):
         """Refuse elevations whose areas would overflow (the kernels' limit)."""
-        from ..core.rating import MAX_ELEVATION
         extreme = max(abs(self.low), abs(self.high)) * max(self.z_factor, 1.0)
-        if extreme > MAX_ELEVATION:
+        if extreme > LARGEST_RATABLE:
             raise QgsProcessingException(tr(
                 "INPUT holds elevations of {0:g} (after Z_FACTOR), beyond the {1:g} that can "
                 "be rated: is it an undeclared nodata value? Set the DEM's nodata value "
                 "(Layer Properties > Transparency, or gdal_edit -a_nodata).").format(
-                    self.low if abs(self.low) > abs(self.high) else self.high, MAX_ELEVATION))
+                    self.low if abs(self.low) > abs(self.high) else self.high, LARGEST_RATABLE))
 
     def relief(self):
         return self.high - self.low if self.n_valid else 0.0
@@ -645,12 +645,11 @@ def spacing_in_metres(layer, info, feedback):
                 row_spacing, col_spacing))
     if not (row_spacing > 0 and col_spacing > 0):
         raise QgsProcessingException(tr("The DEM's cell size is not positive."))
-    from ..core.rating import MAX_ELEVATION
-    if max(row_spacing, col_spacing) > MAX_ELEVATION:
+    if max(row_spacing, col_spacing) > LARGEST_RATABLE:
         raise QgsProcessingException(tr(
             "INPUT's cells are {0:g} m wide, beyond the {1:g} m that can be rated: its "
             "georeferencing is wrong. Fix the geotransform (gdal_edit -a_ullr) or assign the "
-            "right CRS.").format(max(row_spacing, col_spacing), MAX_ELEVATION))
+            "right CRS.").format(max(row_spacing, col_spacing), LARGEST_RATABLE))
     return row_spacing, col_spacing
 
 

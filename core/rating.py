@@ -44,7 +44,7 @@ NUMBA_CHUNK_CELLS = 1_000_000
 KERNELS = ("numpy", "numba")
 # Largest elevation (times the z factor) and spacing rated: beyond, areas and distances could
 # overflow to the infinity (or NaN) the kernels reserve for "not a candidate".
-MAX_ELEVATION = 1e100
+LARGEST_RATABLE = 1e100
 KERNEL_VARIABLE = "TERRAIN_SKETCH_KERNEL"
 
 
@@ -121,10 +121,10 @@ def _prepare(z, valid, spacing, metric, z_factor):
     if not (np.isfinite(z_factor) and z_factor > 0):
         raise ValueError(f"z factor must be a positive number, got {z_factor!r}")
     extreme = max(np.max(z, where=valid, initial=0.0), -np.min(z, where=valid, initial=0.0))
-    if extreme * max(z_factor, 1.0) > MAX_ELEVATION:
+    if extreme * max(z_factor, 1.0) > LARGEST_RATABLE:
         # Areas and distances of such values overflow to infinity, which the kernels
         # reserve for "not a candidate".
-        raise ValueError(f"elevations beyond {MAX_ELEVATION:g} cannot be rated; "
+        raise ValueError(f"elevations beyond {LARGEST_RATABLE:g} cannot be rated; "
                          "is an undeclared nodata value in the DEM?")
     return z, valid, spacing
 
@@ -132,9 +132,9 @@ def _prepare(z, valid, spacing, metric, z_factor):
 def _check_spacing(spacing):
     if not np.all(np.isfinite(spacing) & (spacing > 0)):
         raise ValueError("spacing must be positive and finite")
-    if np.any(spacing > MAX_ELEVATION):
-        # Chords and distances of such spacings overflow (see MAX_ELEVATION).
-        raise ValueError(f"spacing beyond {MAX_ELEVATION:g} m cannot be rated")
+    if np.any(spacing > LARGEST_RATABLE):
+        # Chords and distances of such spacings overflow (see LARGEST_RATABLE).
+        raise ValueError(f"spacing beyond {LARGEST_RATABLE:g} m cannot be rated")
 
 
 def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells, kernel):
@@ -270,9 +270,9 @@ def _visvalingam(z, valid, spacing, z_factor, use_distance, report):
     if n >= 3:
         inner[:, 1:-1] = valid[:, 1:-1] & valid[:, :-2] & valid[:, 2:]
         area0[:, 1:-1] = 0.5 * ((zc[:, 1:-1] - zc[:, :-2]) * 2 - (zc[:, 2:] - zc[:, :-2]))
-        area0[~inner] = 0.0  # ends keep 0
-    cand0 = area0 != 0
-    area0[~cand0] = 0.0  # no -0.0: a point of zero area is rated +0 (as by the numba kernel)
+    cand0 = inner & (area0 != 0)
+    # Ends and points of zero area keep +0 (no -0.0, as in the numba kernel).
+    area0[~cand0] = 0.0
     # Each step eliminates one point of every live profile.  Ordering the profiles by their
     # number of candidates (interior points of non-zero area) makes the live ones a prefix,
     # so per-step work on them is slicing rather than gathering.
@@ -338,8 +338,7 @@ def _visvalingam(z, valid, spacing, z_factor, use_distance, report):
     del cand
     # Two-level minimum: each block keeps its least key and where it lies (lowest first).
     block_keys = key.reshape(-1, block)
-    block_arg = block_keys.argmin(axis=1)
-    block_min = np.take_along_axis(block_keys, block_arg[:, None], axis=1)[:, 0]
+    block_arg, block_min = _block_minima(block_keys)
     row_block_min = block_min.reshape(n_prof, n_blocks)
 
     neg_remaining = -remaining
@@ -393,12 +392,15 @@ def _visvalingam(z, valid, spacing, z_factor, use_distance, report):
     return ratings
 
 
+def _block_minima(keys):
+    """(where, least key) of each row of ``keys``, a (blocks, block) array: lowest first."""
+    arg = keys.argmin(axis=1)
+    return arg, keys.ravel().take(np.arange(keys.shape[0]) * keys.shape[1] + arg)
+
+
 def _refresh_blocks(block_keys, blocks, block_min, block_arg):
     """Recompute the least key of each of ``blocks`` and where it lies."""
-    keys = block_keys.take(blocks, axis=0)
-    arg = keys.argmin(axis=1)
-    block_arg[blocks] = arg
-    block_min[blocks] = keys.ravel().take(np.arange(blocks.size) * keys.shape[1] + arg)
+    block_arg[blocks], block_min[blocks] = _block_minima(block_keys.take(blocks, axis=0))
 
 
 def _douglas_peucker(z, valid, spacing, z_factor, report):
