@@ -4,7 +4,11 @@ A profile is a run of valid cells along one row (or column) of the DEM.  Each in
 a signed rating; end cells get 0 and invalid cells NaN.
 
 Visvalingam (effective area or perpendicular distance): repeatedly eliminate the point of least
-metric (lowest index first on ties) and give it ``sign(A) * max(metric, running maximum)``.
+metric (lowest index first on ties) and give it ``sign(A) * max(metric, bound)``, where the
+bound is the magnitude of the previous rating and never falls: a point whose area is 0 when it
+goes rates 0 only while the bound is 0, and a late zero (an area that became 0 after neighbours
+went) is rated with the bound and the sign of its latest non-zero area, so that filtering at any
+tolerance keeps exactly what Visvalingam simplification keeps.
 Douglas-Peucker: split each section at its point of largest offset and give that point
 ``sign(A) * min(offset, magnitude of the enclosing section's split point)``.
 
@@ -14,15 +18,12 @@ Both are vectorised across profiles, never looping over cells in Python:
   step.  The least metric of each profile is found through a two-level minimum (blocks of about
   sqrt(n) cells), so a step costs O(sqrt(n)) per profile instead of O(n).  Points whose area is
   exactly zero at the start are removed at once: removing a collinear point never makes another
-  point's area zero or non-zero, so the sequential algorithm removes exactly those first.
+  point's area zero or non-zero, so the sequential algorithm removes exactly those first,
+  while the bound is 0 (they rate 0).
 * Douglas-Peucker splits every open section of every profile at once, one tree level per pass.
 
-A point whose recomputed area becomes exactly zero later in the elimination is rated
-``sign(0) * ... = 0``, literally as SPEC section 1 writes the rule, and the next point's
-monotone bound is then that 0 (its "previously eliminated point").  The thesis's wording
-("use the latter's area instead") would keep the running bound instead; on profiles without
-such exact zeros (any real-valued data) the two agree, and both equal simplification at every
-tolerance.
+The kernel keeps each candidate's latest non-zero area (only its sign is used): a recomputed
+area of exactly 0 leaves the old one in place, and the zero key puts the point next in line.
 
 Areas are computed on cell indices and raw elevations and scaled afterwards (area metric), so
 ties stay exact on integer DEMs.
@@ -369,7 +370,9 @@ def _visvalingam(z, valid, spacing, z_factor, use_distance, report):
         nb_links = links.take(nb, axis=0)
         nb_prev, nb_next = nb_links[:, 0], nb_links[:, 1]
         new_area = _signed_area(zf, nb_prev, nb, nb_next)
-        area[nb] = new_area
+        # area[] serves only for its sign: a late zero keeps its latest non-zero area, whose
+        # sign its rating takes (SPEC section 1; its key, 0, puts it next in line).
+        area[nb] = np.where(new_area != 0, new_area, area[nb])
         if use_distance:
             new_key = _distance(new_area, zf, nb_prev, nb_next, spacing[nb // width], z_factor)
         else:

@@ -4,6 +4,11 @@ Imported only when numba is importable.  Each profile is rated on its own, profi
 parallel threads.  Visvalingam finds the least metric of a run of valid cells through block
 minima, lowest index first on ties, like the NumPy kernel.  The arithmetic is written in the
 same order as the NumPy kernel so every rating is identical.
+
+The rule is the NumPy kernel's (SPEC section 1): the bound is the magnitude of the previous
+rating and never falls; a zero area rates 0 only while the bound is 0, and a late zero is rated
+with the bound and the sign of its latest non-zero area (``sign[m]`` is left alone when a
+recomputed area is 0).
 """
 import numba
 import numpy as np
@@ -133,7 +138,8 @@ def _vw_run(z, lo, hi, dx, zf, use_distance, out):
             mp = prev[m]
             mn = nxt[m]
             ar = _area(zr, mp, m, mn)
-            sign[m] = _sign(ar)
+            if ar != 0:  # a late zero keeps the sign of its latest non-zero area
+                sign[m] = _sign(ar)
             k2 = _dist(ar, zr, mp, mn, dx, zf) if use_distance else np.abs(ar)
             key[m] = k2
             other = m // block

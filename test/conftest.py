@@ -28,6 +28,26 @@ def _link_package():
 _link_package()
 
 
+def _numba_importable():
+    import importlib.util
+
+    return importlib.util.find_spec("numba") is not None
+
+
+# Both rating kernels, for tests that must hold each of them to SPEC section 1 (rating.py's
+# "auto" picks numba whenever it imports, so without this the NumPy kernel goes untested).
+KERNELS = [pytest.param("numpy", id="numpy"),
+           pytest.param("numba", id="numba", marks=pytest.mark.skipif(
+               not _numba_importable(), reason="the numba kernel needs numba (python3-numba)"))]
+
+
+@pytest.fixture(scope="session", params=KERNELS)
+def kernel(request):
+    """The rating kernel under test, "numpy" then "numba" (session scope: hypothesis tests
+    may use it)."""
+    return request.param
+
+
 @pytest.fixture(scope="session")
 def shared_data():
     """The folder ../shared/data, or skip: a user's fresh clone does not have it."""
@@ -73,6 +93,7 @@ except ImportError:
         from unittest import mock
 
         return mock.MagicMock(name="iface")
+
 
 PROVIDER_ID = "terrainsketch"
 

@@ -15,39 +15,27 @@ SPEC section 1, as read here:
   ``A = 0.5 * ((z_b - z_a) * (c - a) - (z_c - z_a) * (b - a))`` for interior point b with current
   neighbours a < b < c (x_i = i).  A > 0: b above the chord (crest).
 * AREA: eliminate, one at a time, the interior point of smallest |A| (strictly smaller wins, so
-  the lowest index is taken on ties); its rating is ``sign(A) * max(|A|, |rating of the previously
-  eliminated point|)``; recompute the areas of its two neighbours; stop at two points.  Zero areas
-  are exact zeros (no epsilon) and, being the smallest, go first; sign(0) = 0 so they rate 0.
-  Finally every rating is multiplied by spacing * z_factor.
+  the lowest index is taken on ties); recompute the areas of its two neighbours; stop at two
+  points.  The running *bound* is the magnitude of the previous rating in this run (0 before the
+  first) and never falls.  A point of non-zero area is rated ``sign(A) * max(|A|, bound)``; a
+  point whose area is 0 when it goes is rated 0 while the bound is 0 (the collinear points of
+  flats and straight slopes, which go first) and otherwise, a "late zero" whose area became 0
+  after neighbours went, ``sign(latest non-zero A of that point) * bound``.  Zero areas are exact
+  zeros (no epsilon).  Finally every rating is multiplied by spacing * z_factor.
 * DISTANCE: the same elimination, but the ordering key is the perpendicular distance in metres
   ``2 |A_m| / |c - a|`` with A_m = A * spacing * z_factor and |c - a| the metric chord length
-  (so the scales enter before the ordering); same sign and monotone rule.  The ordering compares
-  exact squared distances (fractions of the float inputs), so exact ties stay ties.
+  (so the scales enter before the ordering); same sign, bound and late-zero rule.  The ordering
+  compares exact squared distances (fractions of the float inputs), so exact ties stay ties.
 * DOUGLAS_PEUCKER: split [a, c] at the interior point of largest |A| (first index on ties); its
   rating is ``sign(A) * min(offset, |rating of the point that split the enclosing section|)`` with
-  offset = 2 |A_m| / |c - a| in metres; the whole profile's parent magnitude is infinite.
-
-"Rating of the previously eliminated point" is taken literally: the rating just assigned in this
-run (0 for the first elimination of a run).
-
-One case the SPEC text leaves open: an area that becomes exactly 0 only after a neighbour was
-eliminated (a "late zero"; initial zeros all go first, before any non-zero area).  LATE_ZERO
-selects the reading:
-  "zero"      the literal SPEC: sign(0) = 0, so it rates 0 ("points of zero area ... rating 0"),
-              and the next point is clamped against that 0;
-  "previous"  the thesis's VW93 wording ("if its calculated area is less than that of the last
-              point to be eliminated, use the latter's area instead"): magnitude |previous
-              rating|, sign of that point's last non-zero area.  This keeps the ratings monotone,
-              so the kept sets match simplification's Visvalingam; the sign is a guess (an
-              early core/rating.py did this).
-The default is the literal reading; test_rating_profiles pins it with a hand-worked profile.
+  offset = 2 |A_m| / |c - a| in metres; the whole profile's parent magnitude is infinite.  It
+  has no running bound, so late zeros do not arise (a section whose largest offset is 0 is
+  straight and its points stay 0).
 """
 import math
 from fractions import Fraction
 
 AREA, DISTANCE, DOUGLAS_PEUCKER = 0, 1, 2
-
-LATE_ZERO = "zero"
 
 
 def _is_nodata(v):
@@ -78,7 +66,7 @@ def _rate_run_visvalingam(z, metric, spacing, z_factor):
     n = len(z)
     ratings = [0.0] * n
     alive = list(range(n))          # the current profile, as run-local indices, in order
-    previous = 0.0                  # rating of the previously eliminated point
+    bound = 0.0                     # magnitude of the previous rating; never falls
 
     exact_z = [Fraction(v) for v in z]
     exact_scale = Fraction(spacing) * Fraction(z_factor)
@@ -101,7 +89,7 @@ def _rate_run_visvalingam(z, metric, spacing, z_factor):
     keys = [None] * n               # keys[k], mags[k], areas[k] belong to alive[k]
     mags = [None] * n
     areas = [None] * n
-    last_sign = [0.0] * n           # sign of each point's last non-zero area (LATE_ZERO)
+    last_sign = [0.0] * n           # sign of each point's latest non-zero area (late zeros)
 
     def update(k):
         keys[k], mags[k], areas[k] = key_and_area(k)
@@ -117,12 +105,15 @@ def _rate_run_visvalingam(z, metric, spacing, z_factor):
             if keys[k] < keys[best]:        # strict: the lowest index wins a tie
                 best = k
         area = areas[best]
-        if area == 0 and LATE_ZERO == "previous":
-            rating = last_sign[alive[best]] * abs(previous)
+        if area != 0:
+            rating = _sign(area) * max(mags[best], bound)
+        elif bound == 0:
+            rating = 0.0                    # a collinear point before any other went
         else:
-            rating = _sign(area) * max(mags[best], abs(previous))
+            rating = last_sign[alive[best]] * bound   # a late zero
         ratings[alive[best]] = rating
-        previous = rating
+        assert abs(rating) >= bound
+        bound = abs(rating)
         del alive[best]
         del keys[best]
         del mags[best]

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import reference
+from conftest import KERNELS
 from terrain_sketch.core import rating
 from terrain_sketch.core.errors import Cancelled
 
@@ -20,21 +21,25 @@ AREA, DISTANCE, DP = rating.AREA, rating.DISTANCE, rating.DOUGLAS_PEUCKER
 NAN = math.nan
 
 
-def _kernel(z, metric=AREA, spacing=1.0, z_factor=1.0, valid=None):
-    z2 = np.array([[NAN if v is None else v for v in z]], dtype=float)
-    v2 = None if valid is None else np.array([valid], dtype=bool)
-    out = rating.rate_profiles(z2, valid=v2, metric=metric, spacing=spacing, z_factor=z_factor)
-    assert out.shape == z2.shape and out.dtype == np.float64
-    return out[0]
+def _kernel(name):
+    def rate(z, metric=AREA, spacing=1.0, z_factor=1.0, valid=None):
+        z2 = np.array([[NAN if v is None else v for v in z]], dtype=float)
+        v2 = None if valid is None else np.array([valid], dtype=bool)
+        out = rating.rate_profiles(z2, valid=v2, metric=metric, spacing=spacing,
+                                   z_factor=z_factor, kernel=name)
+        assert out.shape == z2.shape and out.dtype == np.float64
+        return out[0]
+    return rate
 
 
 def _reference(z, metric=AREA, spacing=1.0, z_factor=1.0, valid=None):
     return np.array(reference.rate_profile(z, metric, spacing, z_factor, valid), dtype=float)
 
 
-@pytest.fixture(params=["kernel", "reference"])
+@pytest.fixture(params=KERNELS + ["reference"])
 def rate(request):
-    return {"kernel": _kernel, "reference": _reference}[request.param]
+    """Each hand-worked profile is rated by both kernels and by test/reference.py."""
+    return _reference if request.param == "reference" else _kernel(request.param)
 
 
 def check(got, expected, exact=False):
@@ -165,23 +170,74 @@ def test_monotone_rule_after_zero(rate):
     check(rate([0, 0, 0, 2, 1]), [0, 0, -1.5, 1.5, 0], exact=True)
 
 
-def test_zero_area_arising_late_literal_monotone_rule(rate):
-    """A zero area that appears only after recomputation, read literally from the SPEC:
-    rating = sign(A) * max(|A|, |rating of the previously eliminated point|) with sign(0) = 0,
-    so the late zero rates 0 and the NEXT point is clamped to that 0, not to the running maximum.
-    (A running-maximum reading would give -2.5 at i2; the thesis's VW93 text would give the late
-    zero 2.5.)  The SPEC does not single this case out; this test pins the literal reading.
-    """
+def test_late_zero_keeps_the_bound_and_its_latest_sign(rate):
+    """SPEC section 1: the bound (the magnitude of the previous rating) never falls.  A point
+    whose area becomes 0 only after a neighbour went is rated with the bound and the sign of
+    its latest non-zero area, and the next point is clamped against that bound, not 0.
+    (The literal reading this replaces rated i4 0 and then i2 -2.)"""
     # z = [0, 0, 0, 3, 1, 1, 2]
     # A1 = 0; A2 = 0.5*(0*2 - 3*1) = -1.5; A3 = 0.5*(3*2 - 1*1) = 2.5;
     # A4 = 0.5*((1-3)*2 - (1-3)*1) = -1; A5 = 0.5*(0*2 - (2-1)*1) = -0.5.
-    # elim i1 -> 0.  A(0,2,3) = 0.5*(0*3 - 3*2) = -3.
-    # elim i5 -> -0.5.  A(3,4,6) = 0.5*((1-3)*3 - (2-3)*1) = -2.5.
-    # tie |2.5| (i3, i4): elim i3 -> 2.5.  A(0,2,4) = 0.5*(0*4 - 1*2) = -1;
-    #   A(2,4,6) = 0.5*((1-0)*4 - (2-0)*2) = 0.
-    # elim i4 -> 0 (zero area).  A(0,2,6) = 0.5*(0*6 - 2*2) = -2.
-    # elim i2 -> -max(2, |0|) = -2.
-    check(rate([0, 0, 0, 3, 1, 1, 2]), [0, 0, -2, 2.5, 0, -0.5, 0], exact=True)
+    # elim i1 -> 0 (bound 0).  A(0,2,3) = 0.5*(0*3 - 3*2) = -3.
+    # elim i5 -> -0.5 (bound 0.5).  A(3,4,6) = 0.5*((1-3)*3 - (2-3)*1) = -2.5.
+    # tie |2.5| (i3, i4): elim i3 -> 2.5 (bound 2.5).  A(0,2,4) = 0.5*(0*4 - 1*2) = -1;
+    #   A(2,4,6) = 0.5*((1-0)*4 - (2-0)*2) = 0: a late zero, latest non-zero area -2.5.
+    # elim i4 -> -2.5 (sign -, bound 2.5).  A(0,2,6) = 0.5*(0*6 - 2*2) = -2.
+    # elim i2 -> -max(2, 2.5) = -2.5.
+    check(rate([0, 0, 0, 3, 1, 1, 2]), [0, 0, -2.5, 2.5, -2.5, -0.5, 0], exact=True)
+
+
+def test_late_zero_is_kept_as_simplification_keeps_it(rate):
+    # z = [0, 0, 0, 0, 1, 0]
+    # A1 = 0, A2 = 0, A3 = 0.5*(0*2 - 1*1) = -0.5, A4 = 0.5*(1*2 - 0*1) = 1.
+    # elim i1 -> 0, i2 -> 0 (collinear, bound 0).  A3 = A(0,3,4) = 0.5*(0*4 - 1*3) = -1.5.
+    # elim i4 -> +1 (bound 1).  A3 = A(0,3,5) = 0.5*(0*5 - 0*3) = 0: a late zero.
+    # elim i3 -> sign(-1.5) * 1 = -1.
+    # Visvalingam at area 0.5 drops i1 and i2 and stops (least area then 1 > 0.5): it keeps
+    # i3, so |rating of i3| must exceed 0.5 (the literal reading rated it 0 and dropped it).
+    check(rate([0, 0, 0, 0, 1, 0]), [0, 0, 0, -1, 1, 0], exact=True)
+
+
+def test_late_zero_takes_the_latest_sign_not_the_first(rate):
+    # z = [0, -1, -2, -3, -4, -4, -7, -7]
+    # A1 = A2 = A3 = 0 (a straight slope); A4 = 0.5*((-4+3)*2 - (-4+3)*1) = -0.5;
+    #   A5 = 0.5*(0*2 - (-7+4)*1) = 1.5; A6 = 0.5*((-7+4)*2 - (-7+4)*1) = -1.5.
+    # elim i1, i2, i3 -> 0 (each stays collinear); A4 = A(0,4,5) = 0.5*(-4*5 - (-4)*4) = -2.
+    # tie |1.5| (i5, i6): elim i5 -> +1.5 (bound 1.5).  A4 = A(0,4,6) = 0.5*(-4*6 - (-7)*4)
+    #   = +2 (its sign flips); A6 = A(4,6,7) = 0.5*((-7+4)*3 - (-7+4)*2) = -1.5.
+    # elim i6 -> -1.5.  A4 = A(0,4,7) = 0.5*(-4*7 - (-7)*4) = 0: a late zero whose latest
+    #   non-zero area is +2 (its first was -0.5): elim i4 -> +1.5.
+    check(rate([0, -1, -2, -3, -4, -4, -7, -7]), [0, 0, 0, 0, 1.5, 1.5, -1.5, 0], exact=True)
+
+
+def test_late_zero_of_the_distance_metric(rate):
+    # z = [0, 5, 2, 15], DISTANCE, spacing 1 (a steep profile: the distance metric meets late
+    #   zeros where a point lies on the chord past a nearer, lower neighbour).
+    # i1: A(0,1,2) = 0.5*(5*2 - 2*1) = 4, chord (0,0)-(2,2) = sqrt(8): d = 8/sqrt(8) = 2.83;
+    # i2: A(1,2,3) = 0.5*((2-5)*2 - (15-5)*1) = -8, chord (1,5)-(3,15) = sqrt(104): d = 1.569.
+    # elim i2 -> -16/sqrt(104) (bound 1.569).  i1: A(0,1,3) = 0.5*(5*3 - 15*1) = 0: a late
+    #   zero, latest non-zero area +4: elim i1 -> +16/sqrt(104).
+    r = 16 / math.sqrt(104)
+    check(rate([0, 5, 2, 15], DISTANCE), [0, r, -r, 0])
+    # The area metric on the same profile has no late zero: elim i1 -> 4 (|4| < |-8|);
+    #   A(0,2,3) = 0.5*(2*3 - 15*2) = -12: elim i2 -> -12.
+    check(rate([0, 5, 2, 15]), [0, 4, -12, 0], exact=True)
+
+
+def test_douglas_peucker_has_no_late_zeros(rate):
+    """Douglas-Peucker has no running bound: a point in a straight section rates 0 whatever
+    was split before, so the late-zero rule leaves it unaffected.  On the profile of
+    test_late_zero_is_kept_as_simplification_keeps_it:"""
+    # z = [0, 0, 0, 0, 1, 0]: section [0,5] (flat chord): A(0,4,5) = 0.5*(1*5) = 2.5 largest,
+    #   split at i4, offset 2*2.5/5 = 1 -> +1.  [0,4]: chord (0,0)-(4,1), A(0,b,4) = -b/2:
+    #   split at i3, A = -1.5, offset 3/sqrt(17) -> -3/sqrt(17) (< 1, not clamped).
+    #   [0,3] is straight: i1, i2 stay 0.  [4,5] holds no point.
+    check(rate([0, 0, 0, 0, 1, 0], DP), [0, 0, 0, -3 / math.sqrt(17), 1, 0])
+    # and on the distance metric's late-zero profile: [0,3]: A(0,1,3) = 0, A(0,2,3) =
+    #   0.5*(2*3 - 15*2) = -12: split at i2, offset 24/sqrt(9+225) -> -24/sqrt(234); [0,2]:
+    #   A(0,1,2) = 4, chord sqrt(8), offset 8/sqrt(8) = 2.83 > 1.569: clamped -> +24/sqrt(234).
+    r = 24 / math.sqrt(234)
+    check(rate([0, 5, 2, 15], DP), [0, r, -r, 0])
 
 
 # ---------------------------------------------------------------------------------------------
