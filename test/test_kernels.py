@@ -18,10 +18,15 @@ def both(z, **kw):
             rating.rate_profiles(z, kernel="numba", **kw))
 
 
+KINDS = ["integers", "floats", "holes"]
+
+
 @pytest.mark.parametrize("metric", rating.METRICS)
-@pytest.mark.parametrize("kind", ["integers", "floats", "holes"])
+@pytest.mark.parametrize("kind", KINDS)
 def test_random_profiles_identical(metric, kind):
-    rng = np.random.default_rng(hash((metric, kind)) % 2 ** 32)
+    # A constant seed per case, so that a failure repeats (hash() of a str changes from
+    # process to process).
+    rng = np.random.default_rng(1000 + 10 * metric + KINDS.index(kind))
     for _ in range(40):
         z = rng.integers(0, 8, (rng.integers(1, 6), rng.integers(1, 60))).astype(float)
         if kind != "integers":

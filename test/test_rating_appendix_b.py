@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import reference
+from conftest import KERNELS
 from terrain_sketch.core import rating
 
 METRICS = [rating.AREA, rating.DISTANCE, rating.DOUGLAS_PEUCKER]
@@ -51,11 +52,14 @@ def dems(shared_data):
     return out
 
 
-def both(z, metric):
-    """(kernel rows, kernel cols), (reference rows, reference cols), 10 m cells."""
-    kernel = rating.rate_dem(z, metric=metric, row_spacing=CELL, col_spacing=CELL)
-    ref = reference.rate_dem_reference(z, metric=metric, row_spacing=CELL, col_spacing=CELL)
-    return kernel, ref
+def rated(z, metric, impl):
+    """(rows, cols) ratings, 10 m cells, by a kernel ("numpy", "numba") or the reference."""
+    if impl == "reference":
+        return reference.rate_dem_reference(z, metric=metric, row_spacing=CELL, col_spacing=CELL)
+    return rating.rate_dem(z, metric=metric, row_spacing=CELL, col_spacing=CELL, kernel=impl)
+
+
+IMPLS = KERNELS + ["reference"]
 
 
 def assert_same(got, expected, metric):
@@ -67,8 +71,9 @@ def assert_same(got, expected, metric):
 
 @pytest.mark.parametrize("metric", METRICS)
 @pytest.mark.parametrize("key", ["a", "b", "c"])
-def test_kernel_equals_reference(dems, key, metric):
-    (k_rows, k_cols), (r_rows, r_cols) = both(dems[key], metric)
+def test_kernel_equals_reference(dems, key, metric, kernel):
+    k_rows, k_cols = rated(dems[key], metric, kernel)
+    r_rows, r_cols = rated(dems[key], metric, "reference")
     assert k_rows.dtype == np.float64 and k_cols.dtype == np.float64
     assert_same(k_rows, r_rows, metric)
     assert_same(k_cols, r_cols, metric)
@@ -78,12 +83,12 @@ def test_kernel_equals_reference(dems, key, metric):
 # (a) ridge parallel to the line of sight from the south: every row is
 #     [100 100 200 300 400 400 300 200 100 100], every column constant.
 
-@pytest.mark.parametrize("impl", ["kernel", "reference"])
+@pytest.mark.parametrize("impl", IMPLS)
 @pytest.mark.parametrize("metric", METRICS)
 def test_a_columns_zero_rows_identical(dems, metric, impl):
     z = dems["a"]
     assert np.all(z == z[0])
-    rows, cols = both(z, metric)[impl == "reference"]
+    rows, cols = rated(z, metric, impl)
     np.testing.assert_array_equal(cols, np.zeros_like(z))      # constant columns: zero areas
     np.testing.assert_array_equal(rows, np.broadcast_to(rows[0], z.shape))
     assert np.all(rows[:, [0, 9]] == 0)                         # end cells
@@ -92,7 +97,7 @@ def test_a_columns_zero_rows_identical(dems, metric, impl):
     assert np.all(rows[:, [2, 3, 6, 7]] == 0)                   # straight slopes: collinear
 
 
-@pytest.mark.parametrize("impl", ["kernel", "reference"])
+@pytest.mark.parametrize("impl", IMPLS)
 def test_a_row_by_hand(dems, impl):
     z = dems["a"]
     # AREA on indices, row [100 100 200 300 400 400 300 200 100 100]:
@@ -104,7 +109,7 @@ def test_a_row_by_hand(dems, impl):
     #  four-way tie |150|: i1 -> -150; A4 = A(0,4,5) = 0.5*(300*5 - 300*4) = 150;
     #  i4 -> 150; A5 = A(0,5,8) = 0.5*(300*8) = 1200; i8 -> -150; A5 = A(0,5,9) = 1350;
     #  i5 -> 1350.  Times 10 m.  (The crest's two cells differ: the tie rule.)
-    rows, _ = both(z, rating.AREA)[impl == "reference"]
+    rows, _ = rated(z, rating.AREA, impl)
     np.testing.assert_array_equal(rows[0], [0, -1500, 0, 0, 1500, 13500, 0, 0, -1500, 0])
 
     # DISTANCE: the zeros go as above; then i1, i4, i5, i8 all have |A| = 150 on a chord of
@@ -112,7 +117,7 @@ def test_a_row_by_hand(dems, impl):
     #  50 m x 300 m chord, d = 3000/sqrt(92500) < r: clamped, i4 -> +r; i5 = A(0,5,8) = 1200
     #  on a flat 80 m chord: d = 300; i8 -> -r; i5 = A(0,5,9) on a flat chord: 300 m.
     r = 3000 / math.sqrt(91600)
-    rows, _ = both(z, rating.DISTANCE)[impl == "reference"]
+    rows, _ = rated(z, rating.DISTANCE, impl)
     np.testing.assert_allclose(rows[0], [0, -r, 0, 0, r, 300, 0, 0, -r, 0], rtol=1e-12)
 
     # DOUGLAS_PEUCKER: [0,9] is flat at 100: A(0,4,9) = A(0,5,9) = 1350, tie, split at i4,
@@ -122,7 +127,7 @@ def test_a_row_by_hand(dems, impl):
     #  3000/sqrt(50^2+300^2) = q -> +q; [5,9]: split at i8 (|A| = 150), offset r > q:
     #  clamped by its parent -> -q; [5,8]: i6, i7 collinear -> 0.
     q = 3000 / math.sqrt(92500)
-    rows, _ = both(z, rating.DOUGLAS_PEUCKER)[impl == "reference"]
+    rows, _ = rated(z, rating.DOUGLAS_PEUCKER, impl)
     np.testing.assert_allclose(rows[0], [0, -r, 0, 0, 300, q, 0, 0, -q, 0], rtol=1e-12)
 
 
@@ -133,29 +138,29 @@ def test_a_row_by_hand(dems, impl):
 #     identical profiles with the same 10 m spacing, so col_rating[:, c] == row_rating[c - 1, :]
 #     for c = 1..9 (whatever the tie rule does).  Row 4 is the row of DEM (a).
 
-@pytest.mark.parametrize("impl", ["kernel", "reference"])
+@pytest.mark.parametrize("impl", IMPLS)
 @pytest.mark.parametrize("metric", METRICS)
 def test_b_columns_are_rows_shifted(dems, metric, impl):
     z = dems["b"]
     for c in range(1, 10):
         np.testing.assert_array_equal(z[:, c], z[c - 1, :])
-    rows, cols = both(z, metric)[impl == "reference"]
+    rows, cols = rated(z, metric, impl)
     for c in range(1, 10):
         np.testing.assert_array_equal(cols[:, c], rows[c - 1, :])
-    rows_a, _ = both(dems["a"], metric)[impl == "reference"]
+    rows_a, _ = rated(dems["a"], metric, impl)
     np.testing.assert_array_equal(z[4], dems["a"][0])
     np.testing.assert_array_equal(rows[4], rows_a[0])
     np.testing.assert_array_equal(cols[:, 5], rows_a[0])
 
 
-@pytest.mark.parametrize("impl", ["kernel", "reference"])
+@pytest.mark.parametrize("impl", IMPLS)
 @pytest.mark.parametrize("metric", METRICS)
 def test_b_crest_positive_and_ends_zero(dems, metric, impl):
     # In every row and column each interior 400 cell has at most one 400 neighbour, so any chord
     # through its current neighbours passes strictly below it: A > 0, rating > 0.  Every cell of
     # the lowest value 100 lies on or above no chord: rating <= 0.
     z = dems["b"]
-    for ratings, profiles in zip(both(z, metric)[impl == "reference"], (z, z.T)):
+    for ratings, profiles in zip(rated(z, metric, impl), (z, z.T)):
         ratings = ratings if profiles is z else ratings.T
         assert np.all(ratings[:, [0, 9]] == 0)
         interior = np.zeros(z.shape, bool)
@@ -169,13 +174,13 @@ def test_b_crest_positive_and_ends_zero(dems, metric, impl):
 #     the row ratings transposed; rows r and 9 - r are identical profiles (and so are columns),
 #     so they get identical ratings.  Mirror images within a row do not (see the module text).
 
-@pytest.mark.parametrize("impl", ["kernel", "reference"])
+@pytest.mark.parametrize("impl", IMPLS)
 @pytest.mark.parametrize("metric", METRICS)
 def test_c_transpose_and_identical_rows(dems, metric, impl):
     z = dems["c"]
     np.testing.assert_array_equal(z, z.T)
     np.testing.assert_array_equal(z, z[::-1])
-    rows, cols = both(z, metric)[impl == "reference"]
+    rows, cols = rated(z, metric, impl)
     np.testing.assert_array_equal(cols, rows.T)
     np.testing.assert_array_equal(rows, rows[::-1])
     np.testing.assert_array_equal(rows[[0, 9]], 0)                  # constant rim rows
@@ -185,7 +190,7 @@ def test_c_transpose_and_identical_rows(dems, metric, impl):
     assert np.all(rows[4, [2, 7]] < 0)
 
 
-@pytest.mark.parametrize("impl", ["kernel", "reference"])
+@pytest.mark.parametrize("impl", IMPLS)
 def test_c_row_1_by_hand(dems, impl):
     # row 1 [300 200 200 200 200 200 200 200 200 300], AREA on indices:
     #  A1 = 200 - (300+200)/2 = -50, A2..A7 = 0, A8 = -50.  Zeros lowest first: i2..i7 -> 0
@@ -193,7 +198,7 @@ def test_c_row_1_by_hand(dems, impl):
     #  Left: i1 = A(0,1,8) = 0.5*(-100*8 + 100*1) = -350; i8 = A(1,8,9) = 0.5*(0 - 100*7) = -350.
     #  tie: i1 -> -350; i8 = A(0,8,9) = 0.5*(-100*9 - 0) = -450 -> -450.  Times 10 m.
     z = dems["c"]
-    rows, cols = both(z, rating.AREA)[impl == "reference"]
+    rows, cols = rated(z, rating.AREA, impl)
     expected = [0, -3500, 0, 0, 0, 0, 0, 0, -4500, 0]
     np.testing.assert_array_equal(rows[1], expected)
     np.testing.assert_array_equal(rows[8], expected)

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 import reference
+from conftest import KERNELS
 from terrain_sketch.core import rating
 
 AREA, DISTANCE, DP = rating.AREA, rating.DISTANCE, rating.DOUGLAS_PEUCKER
@@ -44,9 +45,11 @@ def _dp_oracle():
 # ---------------------------------------------------------------------------------------------
 # helpers
 
-def rate_kernel(profiles, metric, spacing, z_factor):
-    return rating.rate_profiles(np.asarray(profiles, dtype=float), metric=metric,
-                                spacing=spacing, z_factor=z_factor)
+def rate_kernel(name):
+    def rate(profiles, metric, spacing, z_factor):
+        return rating.rate_profiles(np.asarray(profiles, dtype=float), metric=metric,
+                                    spacing=spacing, z_factor=z_factor, kernel=name)
+    return rate
 
 
 def rate_reference(profiles, metric, spacing, z_factor):
@@ -54,7 +57,10 @@ def rate_reference(profiles, metric, spacing, z_factor):
                                              spacing=spacing, z_factor=z_factor)
 
 
-IMPLS = {"kernel": rate_kernel, "reference": rate_reference}
+# Both kernels and the reference, each against the oracles.
+IMPLS = {"numpy": rate_kernel("numpy"), "numba": rate_kernel("numba"),
+         "reference": rate_reference}
+IMPL_PARAMS = KERNELS + ["reference"]
 
 
 def thresholds(ratings, limit=12):
@@ -156,7 +162,7 @@ def read_real(shared_data, name):
 SCALES = [(1.0, 1.0), (30.0, 1.0), (10.0, 0.3048), (2.5, 4.0)]
 
 
-@pytest.mark.parametrize("impl", IMPLS)
+@pytest.mark.parametrize("impl", IMPL_PARAMS)
 @pytest.mark.parametrize("n", [3, 4, 5, 8, 13, 40, 150])
 @pytest.mark.parametrize("seed", range(6))
 def test_vw_oracle_random_floats(impl, n, seed):
@@ -167,7 +173,7 @@ def test_vw_oracle_random_floats(impl, n, seed):
         check_vw(row, rr, spacing, z_factor)
 
 
-@pytest.mark.parametrize("impl", IMPLS)
+@pytest.mark.parametrize("impl", IMPL_PARAMS)
 @pytest.mark.parametrize("n", [3, 4, 6, 9, 15, 30])
 @pytest.mark.parametrize("seed", range(5))
 def test_vw_oracle_random_integers_without_ties(impl, n, seed):
@@ -181,7 +187,7 @@ def test_vw_oracle_random_integers_without_ties(impl, n, seed):
         check_vw(row, rr, spacing, z_factor)
 
 
-@pytest.mark.parametrize("impl", IMPLS)
+@pytest.mark.parametrize("impl", IMPL_PARAMS)
 @pytest.mark.parametrize("name", ["bigtujunga", "msh"])
 def test_vw_oracle_real_profiles_perturbed(shared_data, impl, name):
     # Real integer rows are full of exact area ties (flats, constant slopes), and the SPEC only
@@ -204,7 +210,7 @@ def test_vw_oracle_real_profiles_perturbed(shared_data, impl, name):
 # distance, and on integer elevations with integer spacing and z factor 1 its distances tie
 # exactly where the |A| do).
 
-@pytest.mark.parametrize("impl", IMPLS)
+@pytest.mark.parametrize("impl", IMPL_PARAMS)
 @pytest.mark.parametrize("n", [3, 4, 5, 8, 13, 40, 150])
 @pytest.mark.parametrize("seed", range(5))
 def test_dp_oracle_random_floats(impl, n, seed):
@@ -215,7 +221,7 @@ def test_dp_oracle_random_floats(impl, n, seed):
         check_dp(row, rr, spacing, z_factor)
 
 
-@pytest.mark.parametrize("impl", IMPLS)
+@pytest.mark.parametrize("impl", IMPL_PARAMS)
 @pytest.mark.parametrize("n", [3, 4, 5, 8, 13, 40])
 @pytest.mark.parametrize("seed", range(5))
 @pytest.mark.parametrize("high", [3, 10, 1000])
@@ -227,7 +233,7 @@ def test_dp_oracle_random_integers_with_ties(impl, n, seed, high):
         check_dp(row, rr, spacing, 1.0)
 
 
-@pytest.mark.parametrize("impl", IMPLS)
+@pytest.mark.parametrize("impl", IMPL_PARAMS)
 @pytest.mark.parametrize("name", ["bigtujunga", "msh"])
 def test_dp_oracle_real_profiles(shared_data, impl, name):
     z, spacing, z_factor = read_real(shared_data, name)
@@ -266,9 +272,9 @@ def test_oracles_can_fail():
 # kernel vs reference, cell by cell
 
 def assert_kernel_equals_reference(dem, valid, metric, row_spacing, col_spacing, z_factor,
-                                   exact):
+                                   exact, kernel):
     k_rows, k_cols = rating.rate_dem(dem, valid=valid, metric=metric, row_spacing=row_spacing,
-                                     col_spacing=col_spacing, z_factor=z_factor)
+                                     col_spacing=col_spacing, z_factor=z_factor, kernel=kernel)
     r_rows, r_cols = reference.rate_dem_reference(dem, valid=valid, metric=metric,
                                                   row_spacing=row_spacing,
                                                   col_spacing=col_spacing, z_factor=z_factor)
@@ -294,7 +300,7 @@ def with_holes(rng, dem, share):
 
 @pytest.mark.parametrize("metric", METRICS)
 @pytest.mark.parametrize("seed", range(6))
-def test_kernel_equals_reference_random_integer_dems(metric, seed):
+def test_kernel_equals_reference_random_integer_dems(metric, seed, kernel):
     rng = np.random.default_rng(100 + seed)
     rows, cols = int(rng.integers(3, 30)), int(rng.integers(3, 30))
     high = [3, 20, 3000][seed % 3]
@@ -302,23 +308,24 @@ def test_kernel_equals_reference_random_integer_dems(metric, seed):
         if min(rows, cols) > 3 else rng.integers(0, high, size=(rows, cols)).astype(float)
     row_spacing = rng.uniform(20.0, 35.0, size=rows)          # per row, as for geographic DEMs
     assert_kernel_equals_reference(dem, None, metric, row_spacing, 30.0, 1.0,
-                                   exact=(metric == AREA))
+                                   exact=(metric == AREA), kernel=kernel)
 
 
 @pytest.mark.parametrize("metric", METRICS)
 @pytest.mark.parametrize("seed", range(6))
-def test_kernel_equals_reference_random_float_dems(metric, seed):
+def test_kernel_equals_reference_random_float_dems(metric, seed, kernel):
     rng = np.random.default_rng(200 + seed)
     rows, cols = int(rng.integers(4, 30)), int(rng.integers(4, 30))
     dem = with_holes(rng, np.cumsum(rng.normal(size=(rows, cols)), axis=1) * 40.0, 0.05)
     valid = np.isfinite(dem) & (rng.random(dem.shape) > 0.03)    # an explicit mask as well
     row_spacing = rng.uniform(20.0, 35.0, size=rows)
-    assert_kernel_equals_reference(dem, valid, metric, row_spacing, 27.5, 0.3048, exact=False)
+    assert_kernel_equals_reference(dem, valid, metric, row_spacing, 27.5, 0.3048, exact=False,
+                                   kernel=kernel)
 
 
 @pytest.mark.parametrize("metric", METRICS)
 @pytest.mark.parametrize("name", ["bigtujunga", "msh", "sanfrancisco"])
-def test_kernel_equals_reference_real_crops(shared_data, metric, name):
+def test_kernel_equals_reference_real_crops(shared_data, metric, name, kernel):
     z, spacing, z_factor = read_real(shared_data, name)
     rng = np.random.default_rng(300 + metric)
     # a 50 x 70 crop at a random place, and for the USGS DEM one across its nodata collar
@@ -329,30 +336,31 @@ def test_kernel_equals_reference_real_crops(shared_data, metric, name):
         assert np.isnan(crops[-1]).any() and np.isfinite(crops[-1]).any()
     for crop in crops:
         exact = metric == AREA and z_factor == 1.0 and np.all(crop[np.isfinite(crop)] % 1 == 0)
-        assert_kernel_equals_reference(crop, None, metric, spacing, spacing, z_factor, exact)
+        assert_kernel_equals_reference(crop, None, metric, spacing, spacing, z_factor, exact,
+                                       kernel)
         # per-row spacing (as if geographic) on the same crop
         row_spacing = spacing * np.cos(np.radians(np.linspace(40.0, 40.5, crop.shape[0])))
         assert_kernel_equals_reference(crop, None, metric, row_spacing, spacing, z_factor,
-                                       exact=False)
+                                       exact=False, kernel=kernel)
 
 
-def test_kernel_equals_reference_full_real_rows(shared_data):
+def test_kernel_equals_reference_full_real_rows(shared_data, kernel):
     # whole 600-cell rows and columns of the integer SRTM crop, exact for the area metric
     z, spacing, _ = read_real(shared_data, "bigtujunga")
     idx = [0, 299, 599]
     for metric in METRICS:
-        k = rating.rate_profiles(z[idx], metric=metric, spacing=spacing)
+        k = rating.rate_profiles(z[idx], metric=metric, spacing=spacing, kernel=kernel)
         r = reference.rate_profiles_reference(z[idx], metric=metric, spacing=spacing)
         if metric == AREA:
             np.testing.assert_array_equal(k, r)
         else:
             np.testing.assert_allclose(k, r, rtol=1e-12, atol=0)
-        k = rating.rate_profiles(z[:, idx].T, metric=metric, spacing=spacing)
+        k = rating.rate_profiles(z[:, idx].T, metric=metric, spacing=spacing, kernel=kernel)
         r = reference.rate_profiles_reference(z[:, idx].T, metric=metric, spacing=spacing)
         np.testing.assert_allclose(k, r, rtol=1e-12, atol=0)
 
 
-def test_kernel_equals_reference_small_integer_profiles_hypothesis():
+def test_kernel_equals_reference_small_integer_profiles_hypothesis(kernel):
     """Tiny integer profiles with nodata: the most ties and zero areas per cell; hypothesis
     shrinks any disagreement to a minimal profile."""
     hyp = pytest.importorskip("hypothesis", reason="hypothesis shrinks a disagreement")
@@ -365,9 +373,11 @@ def test_kernel_equals_reference_small_integer_profiles_hypothesis():
     @hyp.given(st.lists(cell, min_size=1, max_size=10), st.sampled_from(METRICS),
                st.sampled_from([1.0, 10.0]))
     @hyp.example([0.0, 1.0, 0.0, 0.0, 0.0], AREA, 1.0)      # a zero area arising late
+    @hyp.example([0.0, 0.0, 0.0, 0.0, 1.0, 0.0], AREA, 1.0)  # a late zero kept (bound 1)
     @hyp.example([0.0, 1.0, 1.0, 1.0, 0.0], AREA, 1.0)      # ties
     def prop(z, metric, spacing):
-        k = rating.rate_profiles(np.array([z]), metric=metric, spacing=spacing)[0]
+        k = rating.rate_profiles(np.array([z]), metric=metric, spacing=spacing,
+                                 kernel=kernel)[0]
         r = np.array(reference.rate_profile(z, metric, spacing))
         if metric == AREA:
             np.testing.assert_array_equal(k, r)
