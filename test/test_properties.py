@@ -24,7 +24,8 @@ What each property claims, precisely:
   those, it never covers nodata, p-strokes of a type neither overlap nor touch, and every core
   cell lies in exactly one p-stroke.
 * layout: no vertex of a visible piece of profile d lies below a nearer profile (index < d)
-  drawn at the same horizontal position, and every vertex lies on profile d itself.
+  drawn at the same horizontal position, every vertex lies on profile d itself, and every point
+  of profile d clearly above all nearer profiles lies on a piece (what is visible is drawn).
 
 Settings are modest (100 examples, no deadline) so the suite stays fast.
 """
@@ -44,10 +45,11 @@ METRICS = (AREA, DISTANCE, DOUGLAS_PEUCKER)
 PROPERTY = settings(max_examples=100, deadline=None)
 
 
-def rate(z, metric=AREA, z_factor=1.0, spacing=1.0):
-    """Ratings of one profile (NaN = nodata) with the production kernel."""
+def rate(z, metric=AREA, z_factor=1.0, spacing=1.0, kernel=None):
+    """Ratings of one profile (NaN = nodata) with the given kernel (each rating property
+    runs with both, through the session fixture ``kernel``)."""
     return rating.rate_profiles(np.asarray(z, dtype=np.float64)[None, :], None, metric, spacing,
-                                z_factor)[0]
+                                z_factor, kernel=kernel)[0]
 
 
 # ---------------------------------------------------------------------------------- strategies
@@ -113,12 +115,16 @@ def has_tie(z, metric):
                 sections += [(a, b), (b, c)]
             continue
         alive = list(range(start, stop))
+        bound = 0
         while len(alive) > 2:
             keys = [_key(z, alive[i - 1], alive[i], alive[i + 1], metric)
                     for i in range(1, len(alive) - 1)]
             low = min(keys)
-            if low > 0 and keys.count(low) > 1:
+            # Ties among the first zeros are harmless (collinear points rate 0 in any order);
+            # two late zeros (bound > 0) are rated in turn, so their order matters.
+            if (low > 0 or bound > 0) and keys.count(low) > 1:
                 return True
+            bound = max(bound, low)
             del alive[1 + keys.index(low)]
     return False
 
@@ -128,31 +134,33 @@ def has_tie(z, metric):
 
 @PROPERTY
 @given(integer_profiles(), st.integers(-10**6, 10**6), st.sampled_from(METRICS))
-def test_adding_a_constant_changes_no_rating(z, constant, metric):
-    np.testing.assert_array_equal(rate(z + constant, metric), rate(z, metric))
+def test_adding_a_constant_changes_no_rating(kernel, z, constant, metric):
+    np.testing.assert_array_equal(rate(z + constant, metric, kernel=kernel),
+                                  rate(z, metric, kernel=kernel))
 
 
 @PROPERTY
 @given(float_profiles, st.integers(-8, 8))
-def test_scaling_by_a_power_of_two_scales_area_ratings_exactly(z, exponent):
+def test_scaling_by_a_power_of_two_scales_area_ratings_exactly(kernel, z, exponent):
     k = 2.0 ** exponent
-    np.testing.assert_array_equal(rate(k * z), k * rate(z))
+    np.testing.assert_array_equal(rate(k * z, kernel=kernel), k * rate(z, kernel=kernel))
 
 
 @PROPERTY
 @given(integer_profiles(gaps=False), st.floats(0.01, 100.0))
-def test_scaling_by_any_factor_scales_area_ratings(z, k):
+def test_scaling_by_any_factor_scales_area_ratings(kernel, z, k):
     assume(not has_tie(z, AREA))
     # Collinear cells have area exactly 0, which k * z can round to about 1e-16 of the scale.
     scale = k * (np.abs(z).max() + 1) * z.size
-    np.testing.assert_allclose(rate(k * z), k * rate(z), rtol=1e-9, atol=1e-12 * scale)
+    np.testing.assert_allclose(rate(k * z, kernel=kernel), k * rate(z, kernel=kernel),
+                               rtol=1e-9, atol=1e-12 * scale)
 
 
 @PROPERTY
 @given(integer_profiles(), st.floats(0.01, 100.0))
-def test_z_factor_scales_area_ratings_bit_for_bit(z, k):
+def test_z_factor_scales_area_ratings_bit_for_bit(kernel, z, k):
     """Ties stay exact whatever the z factor: the core rates raw z and scales the result."""
-    np.testing.assert_array_equal(rate(z, z_factor=k), k * rate(z))
+    np.testing.assert_array_equal(rate(z, z_factor=k, kernel=kernel), k * rate(z, kernel=kernel))
 
 
 # ---------------------------------------------------------------------------------- mirror
@@ -160,18 +168,19 @@ def test_z_factor_scales_area_ratings_bit_for_bit(z, k):
 
 @PROPERTY
 @given(integer_profiles(), st.sampled_from(METRICS))
-def test_mirrored_profile_has_mirrored_ratings(z, metric):
+def test_mirrored_profile_has_mirrored_ratings(kernel, z, metric):
     assume(not has_tie(z, metric))
-    np.testing.assert_array_equal(rate(z[::-1], metric), rate(z, metric)[::-1])
+    np.testing.assert_array_equal(rate(z[::-1], metric, kernel=kernel),
+                                  rate(z, metric, kernel=kernel)[::-1])
 
 
-def test_mirror_fails_with_a_tie():
+def test_mirror_fails_with_a_tie(kernel):
     """[0, 4, 0, 1, 0]: the two ends of the tie rule.  Areas 4, -1.5, 0.5 at first; after
     cell 3 goes (0.5) cells 1 and 2 have |A| 2 and 2 (cell 2 now between 1 and 4): the lowest
     index, cell 1, goes first.  Mirrored, the tie falls the other way."""
     z = np.array([0.0, 4.0, 0.0, 1.0, 0.0])
     assert has_tie(z, AREA)
-    forward, backward = rate(z), rate(z[::-1])[::-1]
+    forward, backward = rate(z, kernel=kernel), rate(z[::-1], kernel=kernel)[::-1]
     assert not np.array_equal(forward, backward)
 
 
@@ -293,15 +302,62 @@ def check_never_below_nearer(Y, pieces, d):
                     assert is_vertex and end, (u, y, nearer, h)
 
 
+def check_visible_is_drawn(Y, pieces, d, lo, hi, samples=64):
+    """The other direction: every point of profile d in [lo, hi] that is clearly above all
+    nearer profiles (or has none in front of it) lies on a piece.  Checked at the cell
+    centres, the midpoints and evenly spaced points of [lo, hi].  (Points within a hair of a
+    nearer profile are left out: there the closure, ties and isolated points decide.)"""
+    if hi - lo < 1e-9:
+        return  # a single point: pieces of no length are not drawn
+    scale = max(1.0, float(np.nanmax(np.abs(Y)))) if np.isfinite(Y).any() else 1.0
+    eps = 1e-7 * scale
+    K = Y.shape[1]
+    us = np.concatenate((np.arange(K) + 0.5, np.arange(1, K), np.linspace(lo, hi, samples)))
+    us = us[(us >= lo) & (us <= hi)]
+    spans = [(piece[0, 0], piece[-1, 0]) for piece in pieces]
+    for u in us:
+        own, _ = profile_at(Y[d], u)
+        if not np.isfinite(own):
+            continue
+        # Only points with drawn line beside them within [lo, hi]: a lone cell, or a line
+        # that meets [lo, hi] in one point, draws nothing.
+        if not any(lo <= u + step <= hi and np.isfinite(profile_at(Y[d], u + step)[0])
+                   for step in (-1e-6, 1e-6)):
+            continue
+        nearer = [profile_at(Y[n], u)[0] for n in range(d)]
+        nearer = [h for h in nearer if np.isfinite(h)]
+        if nearer and own <= max(nearer) + eps:
+            continue
+        assert any(a - 1e-12 <= u <= b + 1e-12 for a, b in spans), \
+            ("visible but not drawn", d, u, own, max(nearer) if nearer else None)
+
+
 @PROPERTY
 @given(view_grids, st.data())
-def test_layout_vertices_never_below_nearer_profiles(Y, data):
+def test_layout_is_exactly_the_visible_parts(Y, data):
     t0, t1 = layout.visible_intervals(Y)
     K = Y.shape[1]
     for d in range(Y.shape[0]):
         lo = data.draw(st.floats(0.5, K - 0.5))
         hi = data.draw(st.floats(lo, K - 0.5))
-        check_never_below_nearer(Y, layout.visible_pieces(Y, t0, t1, d, lo, hi), d)
+        pieces = layout.visible_pieces(Y, t0, t1, d, lo, hi)
+        check_never_below_nearer(Y, pieces, d)
+        check_visible_is_drawn(Y, pieces, d, lo, hi)
+
+
+def test_the_layout_checks_fail_on_a_wrong_layout():
+    """Both directions notice a wrong answer: everything drawn (nothing hidden) fails the
+    first, nothing drawn behind the front profile fails the second."""
+    Y = np.array([[0.0, 5.0, 0.0, 0.0], [1.0, 1.0, 1.0, 9.0]])
+    t0, t1 = layout.visible_intervals(Y)
+    whole = [np.column_stack((np.arange(4) + 0.5, Y[1]))]
+    with pytest.raises(AssertionError):
+        check_never_below_nearer(Y, whole, 1)
+    with pytest.raises(AssertionError):
+        check_visible_is_drawn(Y, [], 1, 0.5, 3.5)
+    right = layout.visible_pieces(Y, t0, t1, 1, 0.5, 3.5)
+    check_never_below_nearer(Y, right, 1)
+    check_visible_is_drawn(Y, right, 1, 0.5, 3.5)
 
 
 @PROPERTY
@@ -328,5 +384,15 @@ def test_sketch_layout_never_below_nearer_profiles(rows, cols, seed, view, separ
         pieces = [np.column_stack(((part[:, 0] - x0) / 10.0, part[:, 1]))
                   for part in stroke.layout_parts]
         check_never_below_nearer(Y, pieces, stroke.profile)
+        # SPEC section 4: a stroke runs from the midpoint before its first cell to the one
+        # after its last, or from the end cell where the profile ends; the horizon from the
+        # first to the last cell centre.
+        line = z_view[stroke.profile]
+        first, last = stroke.first_cell, stroke.last_cell
+        lo, hi = first + 0.5, last + 0.5
+        if stroke.stroke_type != sketch.HORIZON:
+            lo = first if first > 0 and np.isfinite(line[first - 1]) else lo
+            hi = last + 1.0 if last + 1 < line.size and np.isfinite(line[last + 1]) else hi
+        check_visible_is_drawn(Y, pieces, stroke.profile, lo, hi)
         if stroke.stroke_type != sketch.HORIZON:
             assert stroke.n_core >= 1
