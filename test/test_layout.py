@@ -401,14 +401,16 @@ def test_invariant_integer_grid_with_many_ties():
     rng = np.random.default_rng(5)
     Y = rng.integers(0, 4, size=(30, 40)).astype(float)
     Y[rng.random(Y.shape) < 0.05] = NAN
-    check_invariant(Y, seed=5)
+    vis, hid = check_invariant(Y, seed=5)
+    assert vis > 1000 and hid > 1000
 
 
 def test_invariant_mask_instead_of_nan():
     rng = np.random.default_rng(8)
     Y = rng.normal(size=(25, 30)).cumsum(axis=1)
     mask = rng.random(Y.shape) > 0.1
-    check_invariant(Y, valid=mask, seed=8)
+    vis, hid = check_invariant(Y, valid=mask, seed=8)
+    assert vis > 1000 and hid > 1000
 
 
 def test_invariant_real_dem_small_separation():

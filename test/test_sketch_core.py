@@ -307,3 +307,33 @@ def test_progress_moves_through_the_hidden_lines_and_cancels_there():
 
     with pytest.raises(Cancelled):
         sketch.sketch(grid_for(z, 30.0), row, col, params, progress=cancel_in_hidden_lines)
+
+
+def test_hidden_lines_clip_the_profiles_behind_a_peak():
+    """A peak on the front profile hides the middle of the two flat profiles behind it;
+    worked by hand from SPEC section 5 (view from the south, 10 m cells, separation 10,
+    VE 1, z_min 0, Y0 0): the layout holds the visible parts only, cut where they meet the
+    peak's flanks."""
+    z = np.array([[0, 0, 0, 0, 0],      # d = 2, the horizon: Y = 25
+                  [0, 0, 0, 0, 0],      # d = 1: Y = 15
+                  [0, 0, 50, 0, 0.0]])  # d = 0, the front: Y = [5, 5, 55, 5, 5]
+    result = run(z, 10.0, views.SOUTH, tolerances=(1.0,) * 4, separation=10.0,
+                 vertical_exaggeration=1.0)
+    parts = {(s.stroke_type, s.profile): [p.tolist() for p in s.layout_parts]
+             for s in result.strokes}
+    # The front's flanks: Y = 5 + 50 (u - 1.5) on [1.5, 2.5], 55 - 50 (u - 2.5) on [2.5, 3.5].
+    # They cross Y = 15 at u = 1.7 and 3.3, Y = 25 at u = 1.9 and 3.1 (X = 10 u).
+    # Column 2 read north to south is [0, 0, 50]: its middle cell (d = 1) has area
+    # 0.5 * (0 * 2 - 50 * 1) = -25, rating -250, a -parallel core cell; full extension takes
+    # in cells 1 and 3 (rating 0), so the stroke runs from u = 1.0 to 4.0 along Y = 15.
+    assert parts[("-parallel", 1)] == [[[10.0, 15.0], [15.0, 15.0], [17.0, 15.0]],
+                                       [[33.0, 15.0], [35.0, 15.0], [40.0, 15.0]]]
+    # The horizon, cell centre to cell centre (u = 0.5 to 4.5).
+    assert parts[("horizon", 2)] == [[[5.0, 25.0], [15.0, 25.0], [19.0, 25.0]],
+                                     [[31.0, 25.0], [35.0, 25.0], [45.0, 25.0]]]
+    # Nothing hides the front: its strokes are whole.  Row [0, 0, 50, 0, 0]: A1 = A3 = -25
+    #   go first (cell 1 -> -250; A3 = A(2,3,4) = -25 -> cell 3 -> -250), then cell 2 with
+    #   A(0,2,4) = 0.5 * (50 * 4) = 100 -> 1000.  +orthogonal: cell 2, extended minimally to
+    #   the right, from the midpoint u = 2.0 (Y 30) to u = 4.0.
+    assert parts[("+orthogonal", 0)] == [[[20.0, 30.0], [25.0, 55.0], [35.0, 5.0],
+                                          [40.0, 5.0]]]
