@@ -95,6 +95,33 @@ except ImportError:
         return mock.MagicMock(name="iface")
 
 
+
+@pytest.fixture(autouse=True, scope="session")
+def _qgis_garbage_collected_before_exit(qgis_app):
+    """Collect the garbage while QGIS still runs.
+
+    pytest-qgis calls exitQgis() when its session fixture ``qgis_app`` ends.  A QGIS object
+    left in a reference cycle (a layer in a test's traceback, say) is freed by the next
+    garbage collection; after exitQgis() its destructor crashes the process (SIGSEGV), so a
+    run whose tests all passed ended with status 139 once the results were printed.  The
+    collection that did it was wherever Python next allocated enough, typically hypothesis's
+    pytest plugin importing hypothesis in its end-of-run summary.  Depending on qgis_app,
+    this fixture ends before it: cycles go now, destructors run on a live QGIS.  Layers that
+    Python still holds (a module's list, a session fixture's value) would crash in the same way
+    when the interpreter exits: they are deleted now too (QGIS raster layers crash so; vector
+    layers did not here, but go the same way)."""
+    yield
+    import gc
+
+    from qgis.core import QgsMapLayer
+    from qgis.PyQt import sip
+
+    gc.collect()
+    for thing in gc.get_objects():
+        if isinstance(thing, QgsMapLayer) and not sip.isdeleted(thing) and sip.ispyowned(thing):
+            sip.delete(thing)
+
+
 PROVIDER_ID = "terrainsketch"
 
 
