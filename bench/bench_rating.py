@@ -15,13 +15,21 @@ DEMs: a crop of the SRTM tile ../shared/data/real/N44W072.hgt (1000 x 1000) and 
 mosaic N43E006_N43E007_mosaic.tif mirrored into 4000 x 4000 when ../shared/data exists;
 otherwise seeded synthetic fractal surfaces (said in the output).
 
-Usage: bench_rating.py [--quick]   (--quick: sizes up to 2000, no 4000 x 4000 runs)
+Usage: bench_rating.py [--quick] [--against REV]
+  --quick        sizes up to 2000, no 4000 x 4000 runs
+  --against REV  also time the kernels of git revision REV (its core/, extracted to a
+                 temporary folder and imported beside this checkout's) in turn with this
+                 checkout's, in this process: what a change to the kernels costs
 """
+import importlib
 import importlib.util
+import io
 import json
 import os
 import subprocess
 import sys
+import tarfile
+import tempfile
 import time
 from pathlib import Path
 
@@ -142,6 +150,52 @@ def ridge_map_svg(dem, path):
     matplotlib.pyplot.close(ax.figure)
 
 
+def kernels_of_revision(revision):
+    """core.rating of git revision ``revision``, imported as a separate package."""
+    folder = Path(tempfile.mkdtemp(prefix="bench-kernels-"))
+    archive = subprocess.run(["git", "-C", str(REPO), "archive", revision, "core",
+                              "__init__.py"], check=True, capture_output=True).stdout
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        tar.extractall(folder)
+    name = "terrain_sketch_" + "".join(c if c.isalnum() else "_" for c in revision)
+    spec = importlib.util.spec_from_file_location(
+        name, folder / "__init__.py", submodule_search_locations=[str(folder)])
+    package = importlib.util.module_from_spec(spec)
+    sys.modules[name] = package
+    spec.loader.exec_module(package)
+    return importlib.import_module(name + ".core.rating")
+
+
+def compare_with_revision(revision, dem):
+    """Each kernel of ``revision`` and of this checkout, in turn, best of 2 * REPEAT: wall
+    time and CPU time of the process (all threads; less disturbed than the wall time by the
+    other users of a shared machine)."""
+    old = kernels_of_revision(revision)
+    print(f"\n0. Kernels of {revision} against this checkout, 1000 x 1000 both ways, best of "
+          f"{2 * REPEAT}, in turn")
+    runs = {}
+    for kernel in kernels():
+        for label, module in ((revision, old), ("this checkout", rating)):
+            if kernel == "numba":
+                module.rate_dem(dem[:50, :50], kernel="numba")  # compile outside the timing
+            runs[(kernel, label)] = (lambda m=module, k=kernel: m.rate_dem(
+                dem, metric=m.AREA, row_spacing=SPACING, col_spacing=SPACING, kernel=k))
+    wall = {key: [] for key in runs}
+    cpu = {key: [] for key in runs}
+    for _ in range(2 * REPEAT):
+        for key, fn in runs.items():
+            t, c = time.perf_counter(), time.process_time()
+            fn()
+            wall[key].append(time.perf_counter() - t)
+            cpu[key].append(time.process_time() - c)
+    for kernel in kernels():
+        old_key, new_key = (kernel, revision), (kernel, "this checkout")
+        print(f"  {kernel:<6} wall {min(wall[old_key]):.3f} s -> {min(wall[new_key]):.3f} s "
+              f"(x {min(wall[new_key]) / min(wall[old_key]):.3f});  CPU "
+              f"{min(cpu[old_key]):.3f} s -> {min(cpu[new_key]):.3f} s "
+              f"(x {min(cpu[new_key]) / min(cpu[old_key]):.3f})")
+
+
 def row(name, seconds, reference, note=""):
     print(f"  {name:<44} {seconds:9.3f} {seconds / reference:8.2f}  {note}")
 
@@ -151,6 +205,8 @@ def main():
     dem, what = load_dem(1000)
     print(f"Terrain Sketch benchmark ({'quick' if quick else 'full'}); "
           f"kernels: {', '.join(kernels())}")
+    if "--against" in sys.argv:
+        compare_with_revision(sys.argv[sys.argv.index("--against") + 1], dem)
     print(f"\n1. Rating 1000 x 1000 both ways (2000 profiles), best of {REPEAT}, taken in turn. "
           f"DEM: {what}")
     try:
