@@ -5,6 +5,7 @@ from qgis.core import QgsProcessingProvider
 from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QIcon
 
+from .algorithms.animate import Animate
 from .algorithms.compare_methods import CompareMethods
 from .algorithms.core_cells import CoreCells
 from .algorithms.export_layout import ExportLayout
@@ -57,3 +58,4 @@ class TerrainSketchProvider(QgsProcessingProvider):
         self.addAlgorithm(ToleranceGuide())
         self.addAlgorithm(CompareMethods())
         self.addAlgorithm(ExportLayout())
+        self.addAlgorithm(Animate())

@@ -32,6 +32,7 @@ from qgis.core import (
     QgsProcessingParameterBand,
     QgsProcessingParameterDefinition,
     QgsProcessingParameterEnum,
+    QgsProcessingParameterFolderDestination,
     QgsProcessingParameterNumber,
     QgsProcessingParameterRasterLayer,
     QgsProcessingUtils,
@@ -269,6 +270,11 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
             name = definition.name()
             path = outputs.destination_string(parameters.get(name))
             if not outputs.is_plain_file(path):
+                continue
+            if isinstance(definition, QgsProcessingParameterFolderDestination):
+                problem = outputs.output_folder_problem(name, path)
+                if problem:
+                    return problem
                 continue
             real = os.path.realpath(path)
             if real in input_paths:

@@ -20,6 +20,8 @@ from qgis.core import (
     QgsProcessing,
     QgsProcessingAlgorithm,
     QgsProcessingException,
+    QgsProcessingParameterDefinition,
+    QgsProcessingParameterExtent,
     QgsProcessingParameterFileDestination,
     QgsProcessingParameterMultipleLayers,
     QgsProcessingParameterNumber,
@@ -32,7 +34,7 @@ from qgis.core import (
 from qgis.PyQt.QtGui import QColor
 
 from . import styles
-from .base import TerrainSketchAlgorithm
+from .base import TerrainSketchAlgorithm, _is_null
 
 if hasattr(QgsUnitTypes, "LayoutMillimeters"):
     MILLIMETRES = QgsUnitTypes.LayoutMillimeters
@@ -42,6 +44,10 @@ if hasattr(Qgis, "ProcessingAlgorithmFlag"):  # QGIS >= 3.36 (and 4, where the o
     NO_THREADING = Qgis.ProcessingAlgorithmFlag.NoThreading
 else:
     NO_THREADING = QgsProcessingAlgorithm.Flag.FlagNoThreading
+if hasattr(Qgis, "ProcessingParameterFlag"):  # QGIS >= 3.36
+    ADVANCED = Qgis.ProcessingParameterFlag.Advanced
+else:
+    ADVANCED = QgsProcessingParameterDefinition.FlagAdvanced
 
 
 def fitted_extent(extent, width, height):
@@ -69,6 +75,7 @@ class ExportLayout(TerrainSketchAlgorithm):
     OUTPUT_PNG = "OUTPUT_PNG"
     OUTPUT_SVG = "OUTPUT_SVG"
     OUTPUT_PDF = "OUTPUT_PDF"
+    EXTENT = "EXTENT"
 
     def name(self):
         return "exportlayout"
@@ -105,7 +112,10 @@ class ExportLayout(TerrainSketchAlgorithm):
             "<p><b>Resolution</b>: dots per inch of the PNG (its size in pixels is the page "
             "size times the resolution) and of anything the PDF has to rasterise.</p>"
             "<p><b>PNG file</b>, <b>SVG file</b>, <b>PDF file</b>: where to write each; leave "
-            "one empty to skip it, but give at least one.</p>")
+            "one empty to skip it, but give at least one.</p>"
+            "<p><b>Map extent</b> (optional, advanced): the part of the drawing to show instead "
+            "of the sketch layout's extent, enlarged to the page's shape in the same way; "
+            "<i>Animate</i> records each frame's so that a frame can be remade alone.</p>")
 
     def initAlgorithm(self, config=None):  # noqa: N802
         self.addParameter(QgsProcessingParameterVectorLayer(
@@ -130,6 +140,10 @@ class ExportLayout(TerrainSketchAlgorithm):
                 (self.OUTPUT_PDF, "PDF file", "PDF files (*.pdf)")):
             self.addParameter(QgsProcessingParameterFileDestination(
                 name, self.tr(label), self.tr(filter_), optional=True))
+        extent = QgsProcessingParameterExtent(
+            self.EXTENT, self.tr("Map extent (default: the sketch layout's)"), optional=True)
+        extent.setFlags(extent.flags() | ADVANCED)
+        self.addParameter(extent)
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         sketch_layer = self.parameterAsVectorLayer(parameters, self.LAYOUT, context)
@@ -161,6 +175,11 @@ class ExportLayout(TerrainSketchAlgorithm):
             raise QgsProcessingException(self.tr(
                 "No output asked for: give OUTPUT_PNG, OUTPUT_SVG or OUTPUT_PDF (or several)."))
         extent = sketch_layer.extent()
+        if not _is_null(parameters.get(self.EXTENT)) and parameters.get(self.EXTENT) != "":
+            extent = self.parameterAsExtent(parameters, self.EXTENT, context, sketch_layer.crs())
+            if extent.isEmpty():
+                raise QgsProcessingException(self.tr("EXTENT is empty: give a rectangle of "
+                                                     "some width and height, or none."))
         if extent.isEmpty() or sketch_layer.featureCount() == 0:
             raise QgsProcessingException(self.tr(
                 "The sketch layout layer has nothing to draw (no features or an empty extent)."))
@@ -260,3 +279,13 @@ class ExportLayout(TerrainSketchAlgorithm):
                 os.remove(temporary)
         return path
 
+    # ------------------------------------------------------------------ for other algorithms
+
+    def page_layout(self, project, layer, extent, width, height, margin):
+        """The print layout this algorithm exports for ``layer`` alone at ``extent`` (fitted
+        to the page as here); ``terrainsketch:animate`` draws its frames with it."""
+        return self._layout(project, layer, [], extent, width, height, margin)
+
+    def write_png(self, layout, path, dpi):
+        """Export ``layout`` to the PNG ``path`` as this algorithm does (written whole)."""
+        return self._export(QgsLayoutExporter(layout), self.OUTPUT_PNG, path, dpi)

@@ -88,6 +88,26 @@ def folder_problem(name, path):
     return None
 
 
+def output_folder_problem(name, folder):
+    """Why the output folder ``folder`` of parameter ``name`` cannot be written, or None."""
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        return tr("{0}: '{1}' is a file, not a folder; give a folder for the output.").format(
+            name, folder)
+    existing = _existing_ancestor(os.path.abspath(folder))
+    if not os.path.isdir(existing):
+        return tr("{0}: cannot create the folder '{1}': '{2}' is a file, not a folder. Choose "
+                  "another folder.").format(name, folder, existing)
+    try:
+        handle, probe = tempfile.mkstemp(prefix=".terrain-sketch-probe-", dir=existing)
+    except OSError as error:
+        return tr("{0}: cannot write into '{1}': the folder '{2}' is not writable ({3}). "
+                  "Choose a folder you can write to.").format(name, folder, existing,
+                                                              error.strerror or error)
+    os.close(handle)
+    os.remove(probe)
+    return None
+
+
 def os_reason(path, size=1 << 20):
     """What the operating system says when writing ``size`` bytes beside ``path`` (the
     disk is full, the folder is read-only...), or None when that works.

@@ -1,0 +1,379 @@
+"""terrainsketch:animate end to end: frames, their order and sizes, the GIF, the MP4, cancel
+and bad input.
+
+The truth for a frame is terrainsketch:sketch then terrainsketch:exportlayout of its layout on
+the same page with the frame's map extent (recorded in frames.json): the turntable's frame at
+azimuth A must be that picture pixel for pixel, which checks the frame's content and its place
+in the order at once.
+"""
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ALG = "terrainsketch:animate"
+TYPE_KEYS = ("POS_PARALLEL", "POS_ORTHOGONAL", "NEG_ORTHOGONAL", "NEG_PARALLEL")
+GT = (500000.0, 30.0, 0.0, 4200000.0, 0.0, -30.0)
+PAGE = {"WIDTH": 80.0, "HEIGHT": 45.0, "MARGIN": 3.0, "DPI": 100}
+PIXELS = (45.0 / 25.4 * 100, 80.0 / 25.4 * 100)  # rows, columns (QGIS rounds them down)
+
+
+def terrain(rows, cols, seed=1):
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:rows, 0:cols]
+    z = (300 + 80 * np.sin(x / 5.0) * np.cos(y / 6.0) + 40 * np.sin((x + y) / 7.0)
+         + rng.normal(0, 4, (rows, cols)))
+    return np.round(z).astype(np.int16)
+
+
+@pytest.fixture()
+def dem(write_dem, tmp_path):
+    return write_dem(tmp_path / "dem.tif", terrain(30, 40), GT, 32610)
+
+
+def animate_parameters(dem, out, **extra):
+    p = {"INPUT": str(dem), "BAND": 1, "METRIC": 0, "Z_FACTOR": 1.0, "KIND": 0,
+         "START": 180.0, "END": 270.0, "STEP": 30.0,
+         "OUTPUT_FOLDER": str(Path(out) / "frames"), "OUTPUT_GIF": str(Path(out) / "anim.gif")}
+    p.update(PAGE)
+    p.update(extra)
+    return p
+
+
+class Log:
+    def __init__(self, cancel_when=None):
+        from qgis.core import QgsProcessingFeedback
+
+        log = self
+
+        class Feedback(QgsProcessingFeedback):
+            def pushInfo(self, text):  # noqa: N802
+                log.info.append(text)
+                if cancel_when is not None and cancel_when(text):
+                    self.cancel()
+
+            def pushWarning(self, text):  # noqa: N802
+                log.warnings.append(text)
+
+        self.info, self.warnings = [], []
+        self.feedback = Feedback()
+
+
+@pytest.fixture()
+def animate(terrain_sketch_provider):
+    import processing
+
+    def go(dem, out, log=None, **extra):
+        return processing.run(ALG, animate_parameters(dem, out, **extra),
+                              feedback=None if log is None else log.feedback)
+
+    return go
+
+
+def grey(path):
+    from qgis.PyQt.QtGui import QImage
+
+    image = QImage(str(path))
+    assert not image.isNull(), path
+    image = image.convertToFormat(QImage.Format.Format_Grayscale8)
+    data = np.frombuffer(bytes(image.constBits().asstring(image.sizeInBytes())), np.uint8)
+    return data.reshape(image.height(), image.bytesPerLine())[:, :image.width()].copy()
+
+
+def rgba(path):
+    from qgis.PyQt.QtGui import QImage
+
+    image = QImage(str(path)).convertToFormat(QImage.Format.Format_ARGB32)
+    data = np.frombuffer(bytes(image.constBits().asstring(image.sizeInBytes())), np.uint8)
+    return data.reshape(image.height(), image.bytesPerLine())[:, :4 * image.width()].copy()
+
+
+def frame_files(folder):
+    return sorted(p.name for p in Path(folder).iterdir() if p.suffix == ".png")
+
+
+def index(folder):
+    return json.loads((Path(folder) / "frames.json").read_text())
+
+
+def sketch_export(dem, out, tag, extent, **sketch_extra):
+    """terrainsketch:sketch, then exportlayout of its layout with ``extent``: the truth."""
+    import processing
+
+    p = {"INPUT": str(dem), "BAND": 1, "METRIC": 0, "Z_FACTOR": 1.0, "VIEW": 0,
+         "TOLERANCE_MODE": 0, "SIMPLIFY_METHOD": 0, "SIMPLIFY_TOLERANCE": 0.0,
+         "VERTICAL_EXAGGERATION": 3.0, "PROFILE_SEPARATION": 0.0, "HORIZON": True,
+         "OUTPUT_STROKES": str(Path(out) / f"{tag}_strokes.gpkg"),
+         "OUTPUT_LAYOUT": str(Path(out) / f"{tag}_layout.gpkg")}
+    for key, share, left, right in zip(TYPE_KEYS, (2.5, 0.9, 1.0, 1.3), (2, 0, 1, 2),
+                                       (2, 1, 0, 2)):
+        p.update({"DRAW_" + key: True, "TOL_" + key: share, "EXTEND_LEFT_" + key: left,
+                  "EXTEND_RIGHT_" + key: right})
+    p.update(sketch_extra)
+    processing.run("terrainsketch:sketch", p)
+    png = Path(out) / f"{tag}.png"
+    xmin, ymin, xmax, ymax = extent
+    processing.run("terrainsketch:exportlayout", dict(
+        PAGE, LAYOUT=p["OUTPUT_LAYOUT"], OUTPUT_PNG=str(png),
+        EXTENT="{0!r},{1!r},{2!r},{3!r}".format(xmin, xmax, ymin, ymax)))
+    return png
+
+
+# ---------------------------------------------------------------------------- turntable
+
+
+def test_turntable_frames_in_order_each_the_sketch_export(animate, dem, tmp_path):
+    """Frame i is exportlayout of the sketch from azimuth START + i * STEP, pixel for pixel:
+    the two sides through the cardinal views, the azimuths between through VIEW 4."""
+    result = animate(dem, tmp_path)
+    folder = Path(result["OUTPUT_FOLDER"])
+    assert result["FRAME_COUNT"] == 4
+    assert frame_files(folder) == ["frame_0000.png", "frame_0001.png", "frame_0002.png",
+                                   "frame_0003.png"]
+    frames = index(folder)["frames"]
+    assert [f["azimuth"] for f in frames] == [180.0, 210.0, 240.0, 270.0]
+    sizes = {grey(folder / name).shape for name in frame_files(folder)}
+    assert len(sizes) == 1  # every frame
+    assert np.allclose(sizes.pop(), PIXELS, atol=1)
+    truths = {0: dict(VIEW=0), 1: dict(VIEW=4, AZIMUTH=210.0), 3: dict(VIEW=1)}
+    for i, extra in truths.items():
+        truth = sketch_export(dem, tmp_path, f"truth{i}", frames[i]["extent"], **extra)
+        assert np.array_equal(rgba(folder / frames[i]["file"]), rgba(truth)), i
+    # ... and the frames differ from each other (a wrong order would be caught).
+    pictures = [grey(folder / name) for name in frame_files(folder)]
+    assert all(not np.array_equal(a, b) for a, b in zip(pictures, pictures[1:]))
+
+
+def test_one_page_frame_for_all_frames(animate, dem, tmp_path):
+    """Every frame shows a rectangle of one size, with the DEM's centre (on the ground) at
+    one place: on the page's vertical centre line and at one height."""
+    result = animate(dem, tmp_path, START=0.0, END=350.0, STEP=25.0, OUTPUT_GIF=None)
+    frames = index(result["OUTPUT_FOLDER"])["frames"]
+    assert len(frames) == 15
+    sizes = {(round(f["extent"][2] - f["extent"][0], 6), round(f["extent"][3] - f["extent"][1],
+                                                               6)) for f in frames}
+    assert len(sizes) == 1
+    for f in frames:
+        (xmin, ymin, xmax, ymax), (px, py) = f["extent"], f["pivot"]
+        assert (xmin + xmax) / 2 == pytest.approx(px)
+        assert (py - ymin) / (ymax - ymin) == pytest.approx(
+            (frames[0]["pivot"][1] - frames[0]["extent"][1])
+            / (frames[0]["extent"][3] - frames[0]["extent"][1]))
+    # The widest view (a diagonal one) sets the width: wider than the DEM seen from a side.
+    assert sizes.pop()[0] > 40 * 30.0 * 1.2
+
+
+def test_frame_labels_write_only_in_the_corner(animate, dem, tmp_path):
+    plain = animate(dem, tmp_path / "plain", END=180.0)
+    labelled = animate(dem, tmp_path / "labelled", END=180.0, FRAME_LABELS=True)
+    a = grey(Path(plain["OUTPUT_FOLDER"]) / "frame_0000.png")
+    b = grey(Path(labelled["OUTPUT_FOLDER"]) / "frame_0000.png")
+    differ = np.argwhere(a != b)
+    assert differ.size, "the label drew nothing"
+    # Within the top-left quarter (the label at the margin, 10 pt)
+    assert differ[:, 0].max() < a.shape[0] / 2 and differ[:, 1].max() < a.shape[1] / 2
+
+
+def test_gif_frames_durations_and_loop(animate, dem, tmp_path):
+    from PIL import Image
+
+    result = animate(dem, tmp_path, FRAME_DURATION=250)
+    folder = Path(result["OUTPUT_FOLDER"])
+    with Image.open(result["OUTPUT_GIF"]) as gif:
+        assert gif.n_frames == 4
+        assert gif.info.get("loop") == 0
+        durations = []
+        for i in range(gif.n_frames):
+            gif.seek(i)
+            durations.append(gif.info["duration"])
+            frame = np.asarray(gif.convert("L"))
+            assert frame.shape == grey(folder / "frame_0000.png").shape
+            # The GIF's frame i is the PNG frame i in grey.
+            assert np.array_equal(frame, grey(folder / "frame_{0:04d}.png".format(i))), i
+    assert durations == [250] * 4
+
+
+def ffprobe_frames(path):
+    done = subprocess.run(["ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0",
+                           "-show_entries", "stream=nb_read_frames,width,height,codec_name",
+                           "-of", "json", str(path)], capture_output=True, text=True, check=True)
+    return json.loads(done.stdout)["streams"][0]
+
+
+@pytest.mark.skipif(shutil.which("ffmpeg") is None or shutil.which("ffprobe") is None,
+                    reason="ffmpeg is not installed")
+def test_mp4_with_ffmpeg(animate, dem, tmp_path):
+    result = animate(dem, tmp_path, OUTPUT_MP4=str(tmp_path / "anim.mp4"))
+    assert result["OUTPUT_MP4"] == str(tmp_path / "anim.mp4")
+    stream = ffprobe_frames(result["OUTPUT_MP4"])
+    assert int(stream["nb_read_frames"]) == 4
+    # the frames' size padded to even numbers for yuv420p
+    rows, cols = grey(Path(result["OUTPUT_FOLDER"]) / "frame_0000.png").shape
+    assert (int(stream["width"]), int(stream["height"])) == (cols + cols % 2, rows + rows % 2)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_no_mp4_without_ffmpeg(animate, dem, tmp_path, monkeypatch):
+    empty = tmp_path / "bin"
+    empty.mkdir()
+    monkeypatch.setenv("PATH", str(empty))  # no ffmpeg on PATH
+    log = Log()
+    result = animate(dem, tmp_path, log, OUTPUT_MP4=str(tmp_path / "anim.mp4"))
+    assert result["OUTPUT_MP4"] is None
+    assert not (tmp_path / "anim.mp4").exists()
+    assert any("ffmpeg is not installed" in w and "no MP4" in w for w in log.warnings), \
+        log.warnings
+    assert len(frame_files(result["OUTPUT_FOLDER"])) == 4 and os.path.isfile(result["OUTPUT_GIF"])
+
+
+# ---------------------------------------------------------------------------- cancel
+
+
+def leftovers(folder):
+    return [p.name for p in Path(folder).iterdir() if ".part" in p.name or p.name.startswith(".")]
+
+
+@pytest.mark.parametrize("moment", ["Frame 2 of", "Encoding the GIF", "Encoding the MP4"])
+def test_cancel_writes_nothing(animate, dem, tmp_path, moment):
+    from qgis.core import QgsProcessingException
+
+    out = tmp_path / "out"
+    out.mkdir()
+    log = Log(cancel_when=lambda text: text.startswith(moment))
+    with pytest.raises(QgsProcessingException, match="Cancelled"):
+        animate(dem, out, log, OUTPUT_MP4=str(out / "anim.mp4"))
+    assert any(text.startswith(moment) for text in log.info)
+    assert sorted(os.listdir(out)) == [], os.listdir(out)
+
+
+def test_cancel_leaves_an_existing_folder_as_it_was(animate, dem, tmp_path):
+    from qgis.core import QgsProcessingException
+
+    first = animate(dem, tmp_path, END=210.0)  # 2 frames
+    folder = Path(first["OUTPUT_FOLDER"])
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    gif = Path(first["OUTPUT_GIF"]).read_bytes()
+    log = Log(cancel_when=lambda text: text.startswith("Frame 3 of"))
+    with pytest.raises(QgsProcessingException, match="Cancelled"):
+        animate(dem, tmp_path, log, START=0.0, END=90.0, STEP=30.0)
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+    assert Path(first["OUTPUT_GIF"]).read_bytes() == gif
+    assert not leftovers(tmp_path) and not leftovers(folder)
+
+
+def test_a_second_run_replaces_the_frames(animate, dem, tmp_path):
+    """The folder holds exactly the new run's frames: an earlier, longer run's extra frames go,
+    files that are not frames stay."""
+    first = animate(dem, tmp_path, START=0.0, END=300.0, STEP=60.0)  # 6 frames
+    folder = Path(first["OUTPUT_FOLDER"])
+    (folder / "notes.txt").write_text("mine")
+    animate(dem, tmp_path)  # 4 frames
+    assert frame_files(folder) == ["frame_{0:04d}.png".format(i) for i in range(4)]
+    assert (folder / "notes.txt").read_text() == "mine"
+    assert [f["azimuth"] for f in index(folder)["frames"]] == [180.0, 210.0, 240.0, 270.0]
+    assert not leftovers(folder)
+
+
+# ---------------------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize("extra, words", [
+    (dict(STEP=0.0), "STEP must not be 0"),
+    (dict(START=270.0, END=180.0, STEP=30.0), "END (180) is before START (270)"),
+    (dict(WIDTH=5.0), "WIDTH"),
+])
+def test_bad_turntable_input_is_refused(animate, dem, tmp_path, extra, words):
+    from qgis.core import QgsProcessingException
+
+    with pytest.raises(QgsProcessingException) as raised:
+        animate(dem, tmp_path / "out", **extra)
+    assert words in str(raised.value)
+    assert not (tmp_path / "out").exists()
+
+
+def test_output_folder_not_writable(animate, dem, tmp_path):
+    from qgis.core import QgsProcessingException
+
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    with pytest.raises(QgsProcessingException, match="OUTPUT_FOLDER.*is a file"):
+        animate(dem, tmp_path, OUTPUT_FOLDER=str(a_file))
+    with pytest.raises(QgsProcessingException, match="OUTPUT_FOLDER.*cannot create the folder"):
+        animate(dem, tmp_path, OUTPUT_FOLDER=str(a_file / "frames"))
+    # /proc takes no new files, even from root (file permissions would not stop root)
+    with pytest.raises(QgsProcessingException, match="OUTPUT_FOLDER.*not writable"):
+        animate(dem, tmp_path, OUTPUT_FOLDER="/proc/terrain_sketch_frames")
+    assert a_file.read_text() == "x"
+
+
+def line_layer(tmp_path, name, points, crs=32610):
+    """A GeoPackage of one line (or none when points is None)."""
+    from osgeo import ogr, osr
+
+    path = str(tmp_path / f"{name}.gpkg")
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(crs)
+    ds = ogr.GetDriverByName("GPKG").CreateDataSource(path)
+    layer = ds.CreateLayer(name, srs, ogr.wkbLineString)
+    if points is not None:
+        feature = ogr.Feature(layer.GetLayerDefn())
+        line = ogr.Geometry(ogr.wkbLineString)
+        for x, y in points:
+            line.AddPoint_2D(x, y)
+        feature.SetGeometry(line)
+        layer.CreateFeature(feature)
+    ds = None
+    return path
+
+
+@pytest.mark.parametrize("points, words", [
+    (None, "PATH has no line"),
+    ([(500300.0, 4199500.0), (500300.0, 4199500.0)], "PATH: the path has no length"),
+    ([(400000.0, 4100000.0), (401000.0, 4100500.0)], "PATH lies outside the DEM"),
+])
+def test_bad_walk_input_is_refused(animate, dem, tmp_path, points, words):
+    from qgis.core import QgsProcessingException
+
+    path = line_layer(tmp_path, "path", points)
+    with pytest.raises(QgsProcessingException) as raised:
+        animate(dem, tmp_path / "out", KIND=1, PATH=path, SPACING=100.0)
+    assert words in str(raised.value)
+    assert not (tmp_path / "out").exists()
+
+
+def test_walk_without_a_path(animate, dem, tmp_path):
+    from qgis.core import QgsProcessingException
+
+    with pytest.raises(QgsProcessingException, match="PATH: KIND 1 .walk. needs a line layer"):
+        animate(dem, tmp_path / "out", KIND=1, SPACING=100.0)
+
+
+# ---------------------------------------------------------------------------- headless
+
+
+def test_qgis_process_turntable(qgis_process, write_dem, tmp_path):
+    """The issue's parameters, headless."""
+    dem = write_dem(tmp_path / "dem.tif", terrain(30, 40), GT, 32610)
+    args = animate_parameters(dem, tmp_path, END=240.0, OUTPUT_MP4=str(tmp_path / "a.mp4"))
+    done, answer = qgis_process.run_json(ALG, **args)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert answer["results"]["FRAME_COUNT"] == 3
+    folder = Path(answer["results"]["OUTPUT_FOLDER"])
+    assert frame_files(folder) == ["frame_0000.png", "frame_0001.png", "frame_0002.png"]
+    assert os.path.isfile(answer["results"]["OUTPUT_GIF"])
+
+
+def test_walk_refused_clearly_without_the_panorama_algorithm(animate, dem, tmp_path):
+    from qgis.core import QgsApplication, QgsProcessingException
+
+    if QgsApplication.processingRegistry().algorithmById("terrainsketch:panorama") is not None:
+        pytest.skip("the panorama algorithm is installed")
+    path = line_layer(tmp_path, "path", [(500100.0, 4199500.0), (501000.0, 4199400.0)])
+    with pytest.raises(QgsProcessingException,
+                       match="the panorama algorithm is not available"):
+        animate(dem, tmp_path / "out", KIND=1, PATH=path, SPACING=100.0)
+    assert not (tmp_path / "out").exists()
