@@ -6,7 +6,7 @@
 #                chroot (scripts/qgis340_chroot.sh; built once into /var/cache/terrain-sketch,
 #                skipped with a message where that is impossible; QGIS340=no skips it)
 #   make test-qgis340   only the QGIS 3.40 part
-#   make bench   run the rating benchmark
+#   make bench   run the rating benchmark and the animation benchmark
 #
 # Debian packages are installed only when one is missing (apt-get update first; sudo unless
 # root).  Test tools go into .venv, made from Debian's Python (/usr/bin/python3, the one with
@@ -18,7 +18,7 @@ VENV := .venv
 VENV_PYTHON := $(VENV)/bin/python
 VENV_STAMP := $(VENV)/.installed
 DEBIAN_PACKAGES := qgis python3-qgis qgis-providers gdal-bin python3-gdal python3-matplotlib \
-                   python3-numba python3-venv python3-plotly
+                   python3-numba python3-venv python3-plotly python3-pil
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 export QT_QPA_PLATFORM ?= offscreen
@@ -31,7 +31,7 @@ help:
 	@echo "make demo   - sketch a sample DEM from the south and west headless, with PNGs (build/demo/)"
 	@echo "make test   - run the tests (QGIS 3.22 here, then 3.40 LTR in a trixie chroot)"
 	@echo "make test-qgis340 - only the QGIS 3.40 LTR part"
-	@echo "make bench  - run the rating benchmark"
+	@echo "make bench  - run the rating and animation benchmarks"
 	@echo "make package - the plugin zip for QGIS's Install from ZIP (in dist/)"
 	@echo "make gallery - remake the README's pictures (docs/gallery/) from the sample DEM"
 	@echo "make clean  - remove build/, dist/, .venv/ and the caches"
@@ -82,6 +82,7 @@ $(BENCH_STAMP): requirements-bench.txt $(VENV_STAMP)
 
 bench: $(BENCH_STAMP)
 	$(VENV_PYTHON) bench/bench_rating.py $(BENCH_ARGS)
+	$(VENV_PYTHON) bench/bench_animate.py
 
 clean:
 	rm -rf build $(DIST_DIR) $(VENV) .pytest_cache .hypothesis test/.hypothesis

@@ -166,7 +166,7 @@ class Animate(TerrainSketchAlgorithm):
             "<p><b>Frames folder</b>: frame_0000.png, frame_0001.png, ... in frame order, and "
             "frames.json (each frame's azimuth or station and map extent: "
             "<i>Export sketch for print</i> with that extent remakes a frame). "
-            "<b>Animated GIF</b>: 8-bit grey, looping. <b>MP4 video</b> (optional): needs "
+            "<b>Animated GIF</b>: grey (16 levels), looping. <b>MP4 video</b> (optional): needs "
             "ffmpeg on PATH; without it the log says so and no MP4 is written. A cancelled "
             "run stops between frames and writes nothing: no frames, no GIF, no MP4.</p>")
 
@@ -386,6 +386,14 @@ class Animate(TerrainSketchAlgorithm):
             if path and os.path.isdir(path):
                 raise QgsProcessingException(self.tr(
                     "{0}: '{1}' is a folder; give a file name.").format(name, path))
+        if gif:
+            try:
+                import PIL  # noqa: F401
+            except ImportError:
+                raise QgsProcessingException(self.tr(
+                    "OUTPUT_GIF needs the Python package Pillow (Debian: apt install "
+                    "python3-pil), which is not installed; install it, or leave OUTPUT_GIF "
+                    "empty for the frames alone.")) from None
         return dict(folder=folder, gif=gif or None, mp4=mp4 or None)
 
     def _azimuths(self, parameters, context):

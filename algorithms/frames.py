@@ -11,7 +11,7 @@ there before untouched.
 
 Frames are drawn with ``exportlayout``'s page (a white page, the map item, the layer's style),
 so a frame is pixel for pixel what ``exportlayout`` gives for the same layer, page and extent.
-The GIF (Pillow) is 8-bit grey, the drawings being black and grey on white; the MP4 needs
+The GIF (Pillow) is grey, 16 levels (the drawings are black and grey on white); the MP4 needs
 ``ffmpeg`` on PATH (H.264 when it has libx264, else MPEG-4 part 2).
 """
 import json
@@ -41,6 +41,8 @@ from . import export_layout
 FRAME_PATTERN = re.compile(r"^frame_\d{4,}\.png$")
 INDEX_NAME = "frames.json"
 LABEL_POINT_SIZE = 10
+GIF_LEVELS = 16  # grey levels: plenty for black and grey strokes on white, half the bytes of 256
+GIF_GREYS = [round(v * (GIF_LEVELS - 1) / 255.0) * (255 // (GIF_LEVELS - 1)) for v in range(256)]
 
 
 def tr(string):
@@ -221,8 +223,9 @@ class PageWriter:
 
 
 def write_gif(frame_paths, path, duration_ms, is_cancelled):
-    """An endlessly looping 8-bit grey GIF of the frames, ``duration_ms`` each, into a
-    temporary file beside ``path``; returns that file (the caller moves it into place)."""
+    """An endlessly looping grey GIF of the frames (GIF_LEVELS levels of grey),
+    ``duration_ms`` each, into a temporary file beside ``path``; returns that file (the caller
+    moves it into place), or None when cancelled."""
     from PIL import Image  # Debian's python3-pil
 
     palette = [level for grey in range(256) for level in (grey, grey, grey)]
@@ -231,7 +234,7 @@ def write_gif(frame_paths, path, duration_ms, is_cancelled):
         if is_cancelled():
             return None
         with Image.open(frame) as image:
-            grey = image.convert("L")
+            grey = image.convert("L").point(GIF_GREYS)
         # Palette images with a grey palette (Pillow 9.4 cannot write "L" frames after the
         # first: it looks for a palette they do not have).
         indexed = Image.frombytes("P", grey.size, grey.tobytes())

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # make gallery: the README's pictures, made by the plugin itself from the demo's sample DEM
 # (matplotlib's Jacksboro fault DEM): sketches from the south and the west, the profile-line
-# baseline, and the tolerance guide's chart.  Work files go under build/gallery/, the pictures
-# into docs/gallery/.  Every step is a qgis_process call the README shows.
+# baseline, the tolerance guide's chart and a turntable GIF.  Work files go under
+# build/gallery/, the pictures into docs/gallery/.  Every step is a qgis_process call the
+# README shows.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 repo="$(pwd)"
@@ -74,6 +75,13 @@ run guide terrainsketch:toleranceguide --INPUT="$dem" --BAND=1 --METRIC=0 --Z_FA
     --OUTPUT_HTML="$work/tolerance_guide.html" --OUTPUT_TABLE="$work/tolerance_guide.csv"
 /usr/bin/python3 scripts/html_picture.py "$work/tolerance_guide.html" \
     "$pictures/tolerance_guide.png" 1000
+
+# A turntable: 36 sketches from azimuth 180 (the south) round to 530 (one step short of a full
+# turn, so the loop is seamless), 16 greys, 120 ms a frame (about 700 KB).
+run turntable terrainsketch:animate --INPUT="$dem" --BAND=1 --METRIC=0 --Z_FACTOR=1 \
+    --RATING="$work/ratings.tif" --KIND=0 --START=180 --END=530 --STEP=10 \
+    --WIDTH=180 --HEIGHT=42 --MARGIN=2 --DPI=110 --FRAME_DURATION=120 \
+    --OUTPUT_FOLDER="$work/turntable_frames" --OUTPUT_GIF="$pictures/turntable.gif"
 
 # The drawings are black and grey on white: 8-bit grey PNGs keep them under 300 KB for git.
 /usr/bin/python3 - "$pictures"/sketch_south.png "$pictures"/sketch_west.png \

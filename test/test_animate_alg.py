@@ -192,8 +192,10 @@ def test_gif_frames_durations_and_loop(animate, dem, tmp_path):
             durations.append(gif.info["duration"])
             frame = np.asarray(gif.convert("L"))
             assert frame.shape == grey(folder / "frame_0000.png").shape
-            # The GIF's frame i is the PNG frame i in grey.
-            assert np.array_equal(frame, grey(folder / "frame_{0:04d}.png".format(i))), i
+            # The GIF's frame i is the PNG frame i in grey, rounded to 16 levels.
+            png = grey(folder / "frame_{0:04d}.png".format(i)).astype(float)
+            assert np.array_equal(frame, (np.round(png * 15 / 255) * 17).astype(np.uint8)), i
+            assert len(np.unique(frame)) > 3  # black, white and the dotted valleys' grey
     assert durations == [250] * 4
 
 
