@@ -12,9 +12,9 @@ these say which parameter is wrong, why, and what to do, for every algorithm tha
   cannot be written.
 
 Input rasters are opened here (QGIS keeps them in the context for processAlgorithm) without
-GDAL writing NAME.aux.xml beside them (see ``raster_input.no_new_sidecars``); qgis_process
+GDAL writing NAME.aux.xml beside them (see ``gdal_access.no_new_sidecars``); qgis_process
 opens them before us, so they are closed when the algorithm ends and what closing wrote is
-undone (``raster_input.release_inputs``).
+undone (``input_guard.release_inputs``).
 
 Feature sinks asked for with ``parameterAsSink`` during processAlgorithm are staged
 (``outputs.StagedSinks``): written under a temporary name and renamed over their destinations
@@ -39,7 +39,7 @@ from qgis.core import (
 from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QIcon
 
-from . import outputs, raster_input
+from . import gdal_access, input_guard, outputs
 
 ICONS = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons")
 
@@ -119,7 +119,7 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
 
         @functools.wraps(process)
         def process_algorithm(self, parameters, context, feedback):
-            guard = raster_input.guard_inputs(self, parameters)
+            guard = input_guard.guard_inputs(self, parameters)
             sinks = self._staged_sinks = outputs.StagedSinks(self, parameters, context)
             failure = None
             try:
@@ -145,7 +145,7 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
                                  self.displayName(), type(error).__name__, error)
             finally:
                 self._staged_sinks = None
-                raster_input.release_inputs(guard, context)
+                input_guard.release_inputs(guard, context)
             # Raised outside the handler, so no traceback (holding open files) is chained.
             raise QgsProcessingException(failure)
 
@@ -153,14 +153,14 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
         cls.processAlgorithm = process_algorithm
 
     def checkParameterValues(self, parameters, context):  # noqa: N802 (QGIS's name)
-        guard = raster_input.guard_inputs(self, parameters)
+        guard = input_guard.guard_inputs(self, parameters)
         problem = self.parameterProblem(parameters, context)
         if problem:
             ok = False
         else:
             ok, problem = super().checkParameterValues(parameters, context)
         if not ok:  # nothing will run: close what qgis_process opened, without sidecars
-            raster_input.release_inputs(guard, context)
+            input_guard.release_inputs(guard, context)
         return ok, problem
 
     def parameterProblem(self, parameters, context):  # noqa: N802
@@ -191,7 +191,7 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
 
     def _raster_problem(self, name, value, context, input_paths, optional=False):
         if hasattr(value, "source"):  # a layer object
-            input_paths[os.path.realpath(raster_input.source_path(value))] = name
+            input_paths[os.path.realpath(gdal_access.source_path(value))] = name
             return None
         if value is None:
             value = ""
@@ -203,17 +203,17 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
                     name, self.RASTER_KINDS.get(name, "DEM"))
         layer = QgsProcessingUtils.mapLayerFromString(value, context, False)
         if layer is not None:  # already open: a project layer, or qgis_process opened it
-            input_paths[os.path.realpath(raster_input.source_path(layer))] = name
+            input_paths[os.path.realpath(gdal_access.source_path(layer))] = name
             return None
-        problem = raster_input.raster_source_problem(
+        problem = gdal_access.raster_source_problem(
             name, value, self.RASTER_KINDS.get(name, "DEM"))
         if problem:
             return problem
-        path = raster_input.source_path(value)
+        path = gdal_access.source_path(value)
         input_paths[os.path.realpath(path)] = name
         # Open it now, as QGIS would in its own check, but without a PAM sidecar; QGIS then
         # finds it in the context's temporary layers and does not open it again.
-        with raster_input.no_new_sidecars(path):
+        with gdal_access.no_new_sidecars(path):
             QgsProcessingUtils.mapLayerFromString(value, context, True,
                                                   QgsProcessingUtils.LayerHint.Raster)
         return None

@@ -24,7 +24,7 @@ from qgis.PyQt.QtCore import QCoreApplication
 
 from ..core import corecells, rating, sketch
 from ..core.errors import Cancelled
-from . import raster_input
+from . import dem_reading, input_guard, rating_input
 
 INPUT = "INPUT"
 BAND = "BAND"
@@ -247,7 +247,7 @@ def read_z_factor(alg, parameters, context):
 
 def read_dem_parameters(alg, parameters, context, metric=None):
     """(layer, band, metric, z_factor), checked; ``metric`` None: read METRIC."""
-    layer = raster_input.load_raster_layer(alg, parameters, INPUT, context)
+    layer = input_guard.load_raster_layer(alg, parameters, INPUT, context)
     if layer is None or not layer.isValid():
         raise QgsProcessingException(alg.invalidRasterError(parameters, INPUT))
     band = alg.parameterAsInt(parameters, BAND, context)
@@ -258,7 +258,7 @@ def read_dem_parameters(alg, parameters, context, metric=None):
 
 def load_dem(layer, band, metric, z_factor, feedback):
     """The DEM's elevations and spacing (no ratings yet) as a :class:`DemInput`."""
-    dem, valid, info, row_spacing, col_spacing = raster_input.prepare_dem(
+    dem, valid, info, row_spacing, col_spacing = dem_reading.prepare_dem(
         layer, band, z_factor, feedback)
     return DemInput(layer, band, metric, z_factor, dem, valid, info, row_spacing, col_spacing)
 
@@ -271,7 +271,7 @@ def read_dem_input(alg, parameters, context, feedback, metric=None):
 def rate(dem_input, metric, feedback, progress_range=(0.0, 100.0)):
     """Row and column ratings of the DEM with ``metric``; progress within ``progress_range``."""
     low, high = progress_range
-    kernel = raster_input.rating_kernel(feedback)
+    kernel = rating_input.rating_kernel(feedback)
 
     def progress(fraction):
         feedback.setProgress(low + (high - low) * fraction)
@@ -287,9 +287,9 @@ def rate(dem_input, metric, feedback, progress_range=(0.0, 100.0)):
 
 def read_ratings(alg, parameters, context, dem_input, feedback, progress_range=(0.0, 100.0)):
     """Fill ``dem_input``'s ratings: from RATING when given, otherwise by rating the DEM."""
-    rating_layer = raster_input.load_raster_layer(alg, parameters, RATING, context)
+    rating_layer = input_guard.load_raster_layer(alg, parameters, RATING, context)
     if rating_layer is not None:
-        dem_input.row_rating, dem_input.col_rating = raster_input.read_rating(
+        dem_input.row_rating, dem_input.col_rating = rating_input.read_rating(
             rating_layer, dem_input.layer, dem_input.valid, dem_input.metric, feedback,
             dem_input.z_factor)
     else:

@@ -25,9 +25,9 @@ from qgis.core import (
 
 from ..core import rating
 from ..core.errors import Cancelled
-from . import outputs, raster_input
+from . import dem_reading, gdal_access, input_guard, outputs, rating_input, units_and_spacing
 from .base import TerrainSketchAlgorithm
-from .raster_input import METRIC_KEYS
+from .rating_input import METRIC_KEYS
 
 
 # Units of the ratings, by METRIC code.
@@ -112,7 +112,7 @@ class RateCells(TerrainSketchAlgorithm):
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         if feedback is None:
             feedback = QgsProcessingFeedback()
-        layer = raster_input.load_raster_layer(self, parameters, self.INPUT, context)
+        layer = input_guard.load_raster_layer(self, parameters, self.INPUT, context)
         if layer is None or not layer.isValid():
             raise QgsProcessingException(self.invalidRasterError(parameters, self.INPUT))
         band = self.parameterAsInt(parameters, self.BAND, context)
@@ -127,14 +127,14 @@ class RateCells(TerrainSketchAlgorithm):
                 self.tr("Z_FACTOR must be a number greater than 0, not {0} (1 for elevations in "
                         "metres, 0.3048 for feet).").format(z_factor))
 
-        info = raster_input.check_dem(layer, band, z_factor, feedback)
+        info = dem_reading.check_dem(layer, band, z_factor, feedback)
         feedback.pushInfo(self.tr("DEM: {0} columns x {1} rows, cell {2:g} x {3:g} map units, "
                                   "band {4}.").format(info.width, info.height, info.x_res,
                                                       info.y_res, band))
-        row_spacing, col_spacing = raster_input.spacing_in_metres(layer, info, feedback)
+        row_spacing, col_spacing = units_and_spacing.spacing_in_metres(layer, info, feedback)
         feedback.pushInfo(self.tr("Metric: {0}; z factor {1:g}.")
                           .format(METRIC_KEYS[metric], z_factor))
-        kernel = raster_input.rating_kernel(feedback)
+        kernel = rating_input.rating_kernel(feedback)
 
         driver, temporary = self._create_target(destination)
         try:
@@ -142,11 +142,11 @@ class RateCells(TerrainSketchAlgorithm):
             summary = self._rate_rows(layer, band, dataset, row_spacing, metric, z_factor,
                                       kernel, feedback)
             if summary.n_valid == 0:
-                raise raster_input.no_valid_elevations(band, layer)
+                raise dem_reading.no_valid_elevations(band, layer)
             feedback.pushInfo(self.tr("{0} of {1} cells hold elevations.")
                               .format(summary.n_valid, info.width * info.height))
             summary.warn(feedback)
-            raster_input.warn_about_relief(info, summary.relief(), z_factor, row_spacing,
+            units_and_spacing.warn_about_relief(info, summary.relief(), z_factor, row_spacing,
                                            col_spacing, feedback)
             self._rate_columns(layer, band, dataset, col_spacing, metric, z_factor, kernel,
                                feedback)
@@ -179,16 +179,16 @@ class RateCells(TerrainSketchAlgorithm):
     # whole DEM at once.
 
     def _rate_rows(self, layer, band, dataset, row_spacing, metric, z_factor, kernel, feedback):
-        """Rate the rows into band 1, 0-50 % of the progress; a raster_input.ValueSummary of
+        """Rate the rows into band 1, 0-50 % of the progress; a dem_reading.ValueSummary of
         the DEM, gathered on the way (for the warnings about its values)."""
         height, width = dataset.RasterYSize, dataset.RasterXSize
         out_band = dataset.GetRasterBand(1)
         row_spacing = np.broadcast_to(np.asarray(row_spacing, dtype=np.float64), (height,))
-        summary = raster_input.ValueSummary(layer, band, z_factor)
+        summary = dem_reading.ValueSummary(layer, band, z_factor)
         for r0, n in _strips(height, width, out_band.GetBlockSize()[1]):
             if feedback.isCanceled():
                 raise Cancelled()
-            dem, valid = raster_input.read_band(layer, band, window=(r0, 0, n, width))
+            dem, valid = dem_reading.read_band(layer, band, window=(r0, 0, n, width))
             summary.add(dem, valid)
             rated = rating.rate_profiles(
                 dem, valid, metric, spacing=row_spacing[r0:r0 + n], z_factor=z_factor,
@@ -206,7 +206,7 @@ class RateCells(TerrainSketchAlgorithm):
         for c0, n in _strips(width, height, out_band.GetBlockSize()[0]):
             if feedback.isCanceled():
                 raise Cancelled()
-            dem, valid = raster_input.read_band(layer, band, window=(0, c0, height, n))
+            dem, valid = dem_reading.read_band(layer, band, window=(0, c0, height, n))
             rated = rating.rate_profiles(
                 dem.T, valid.T, metric, spacing=col_spacing, z_factor=z_factor,
                 progress=_progress(feedback, 0.5, c0, n, width), kernel=kernel)
@@ -224,7 +224,7 @@ class RateCells(TerrainSketchAlgorithm):
             written, reason = -1, str(error)
         if written != 0:
             raise outputs.write_failure(self.OUTPUT, self._destination,
-                                        reason or raster_input.gdal_error_message(),
+                                        reason or gdal_access.gdal_error_message(),
                                         dataset.GetDescription())
         # Write the strip out now rather than let GDAL's block cache (a share of the machine's
         # RAM) fill with ratings; strips end on block boundaries where they can (in a GeoTIFF
@@ -240,9 +240,9 @@ class RateCells(TerrainSketchAlgorithm):
         except RuntimeError as error:
             reason = str(error)
         if reason or (gdal.GetLastErrorType() >= gdal.CE_Failure
-                      and raster_input.gdal_error_message()):
+                      and gdal_access.gdal_error_message()):
             raise outputs.write_failure(self.OUTPUT, destination,
-                                        reason or raster_input.gdal_error_message(), temporary)
+                                        reason or gdal_access.gdal_error_message(), temporary)
 
     # ------------------------------------------------------------------ writing
 
@@ -277,7 +277,7 @@ class RateCells(TerrainSketchAlgorithm):
             dataset, reason = None, str(error)
         if dataset is None:
             raise outputs.write_failure(self.OUTPUT, self._destination,
-                                        reason or raster_input.gdal_error_message(), temporary)
+                                        reason or gdal_access.gdal_error_message(), temporary)
         dataset.SetGeoTransform(info.geotransform)
         crs = layer.crs()
         if crs.isValid():

@@ -28,7 +28,7 @@ from qgis.core import (
 
 from ..core import azimuth, corecells, rating, sketch, views
 from ..core.errors import Cancelled
-from . import any_direction, raster_input, style_variants, styles
+from . import any_direction, dem_reading, input_guard, rating_input, style_variants, styles
 from . import common_parameters as common
 from .base import TerrainSketchAlgorithm
 from .compat import FIELD_DOUBLE, FIELD_INT, FIELD_STRING
@@ -161,7 +161,7 @@ class Sketch(TerrainSketchAlgorithm):
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         steps = QgsProcessingMultiStepFeedback(3, feedback)
-        dem_layer = raster_input.load_raster_layer(self, parameters, self.INPUT, context)
+        dem_layer = input_guard.load_raster_layer(self, parameters, self.INPUT, context)
         if dem_layer is None or not dem_layer.isValid():
             raise QgsProcessingException(self.invalidRasterError(parameters, self.INPUT))
         band = self.parameterAsInt(parameters, self.BAND, context)
@@ -174,19 +174,19 @@ class Sketch(TerrainSketchAlgorithm):
         params = self._sketch_params(parameters, context)
         rotated, cueing = self._beyond_the_thesis(parameters, context, params)
 
-        dem, valid, info, row_spacing, col_spacing = raster_input.prepare_dem(
+        dem, valid, info, row_spacing, col_spacing = dem_reading.prepare_dem(
             dem_layer, band, z_factor, feedback)
-        rating_layer = raster_input.load_raster_layer(self, parameters, self.RATING, context)
+        rating_layer = input_guard.load_raster_layer(self, parameters, self.RATING, context)
         if rotated is not None:
             if rating_layer is not None:
                 feedback.pushWarning(self.tr(
                     "RATING does not apply to a view from azimuth {0:g}: the DEM is resampled "
                     "across that line of sight and rated anew; RATING is ignored.").format(rotated))
         elif rating_layer is not None:
-            row_rating, col_rating = raster_input.read_rating(rating_layer, dem_layer, valid,
+            row_rating, col_rating = rating_input.read_rating(rating_layer, dem_layer, valid,
                                                               metric, feedback, z_factor)
         else:
-            kernel = raster_input.rating_kernel(steps)
+            kernel = rating_input.rating_kernel(steps)
 
             def rating_progress(fraction):
                 steps.setProgress(100.0 * fraction)

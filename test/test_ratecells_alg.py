@@ -443,7 +443,7 @@ def test_a_strip_is_read_exactly(terrain_sketch_provider, write_dem, tmp_path):
     """read_band's window reads the same cells GDAL reads there, edges included."""
     from qgis.core import QgsProcessingException, QgsRasterLayer
 
-    from terrain_sketch.algorithms import raster_input
+    from terrain_sketch.algorithms import dem_reading
 
     z = terrain(37, 23, seed=5)
     z[0, 0] = z[36, 22] = -1
@@ -453,16 +453,16 @@ def test_a_strip_is_read_exactly(terrain_sketch_provider, write_dem, tmp_path):
     for window in [(0, 0, 37, 23), (0, 0, 5, 23), (32, 0, 5, 23), (0, 20, 37, 3),
                    (7, 3, 11, 9), (36, 22, 1, 1)]:
         r0, c0, n, m = window
-        values, valid = raster_input.read_band(layer, 1, window=window)
+        values, valid = dem_reading.read_band(layer, 1, window=window)
         np.testing.assert_array_equal(values, z[r0:r0 + n, c0:c0 + m])
         np.testing.assert_array_equal(valid, z[r0:r0 + n, c0:c0 + m] != -1)
-    whole, _ = raster_input.read_band(layer, 1)
+    whole, _ = dem_reading.read_band(layer, 1)
     np.testing.assert_array_equal(whole, z)
     for outside in [(30, 0, 8, 23), (0, -1, 5, 5), (0, 0, 0, 5)]:
         with pytest.raises(ValueError):
-            raster_input.read_band(layer, 1, window=outside)
+            dem_reading.read_band(layer, 1, window=outside)
     with pytest.raises(QgsProcessingException, match="Band 2"):
-        raster_input.read_band(layer, 2, window=(0, 0, 5, 5))
+        dem_reading.read_band(layer, 2, window=(0, 0, 5, 5))
 
 
 def cancel_at(feedback, percent):
