@@ -33,7 +33,7 @@ help:
 	@echo "make test-qgis340 - only the QGIS 3.40 LTR part"
 	@echo "make bench  - run the rating benchmark"
 	@echo "make package - the plugin zip for QGIS's Install from ZIP (in dist/)"
-	@echo "make gallery - remake the README's pictures (docs/gallery/) from the sample DEM"
+	@echo "make gallery - remake the gallery's pictures (docs/gallery.md) (docs/gallery/) from the sample DEM"
 	@echo "make clean  - remove build/, dist/, .venv/ and the caches"
 
 deps:
@@ -87,7 +87,7 @@ clean:
 	rm -rf build $(DIST_DIR) $(VENV) .pytest_cache .hypothesis test/.hypothesis
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
 
-# The cartographer's toolkit (issue 4): the plugin zip and the README's gallery.
+# The cartographer's toolkit (issue 4): the plugin zip and the gallery (docs/gallery.md).
 .PHONY: package gallery
 DIST_DIR ?= dist
 

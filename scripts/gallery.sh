@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
-# make gallery: the README's pictures, made by the plugin itself from the demo's sample DEM
+# make gallery: the gallery's pictures (docs/gallery.md), made by the plugin itself from the demo's sample DEM
 # (matplotlib's Jacksboro fault DEM): sketches from the south and the west, the profile-line
 # baseline, and the tolerance guide's chart.  Work files go under build/gallery/, the pictures
-# into docs/gallery/.  Every step is a qgis_process call the README shows.
+# into docs/gallery/.  Every step is a qgis_process call docs/gallery.md shows.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 repo="$(pwd)"

@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""A PNG of an HTML page the plugin wrote (the tolerance guide's chart), for the README.
+"""A PNG of an HTML page the plugin wrote (the tolerance guide's chart), for the gallery.
 
 Usage: /usr/bin/python3 scripts/html_picture.py PAGE.html OUTPUT.png [WIDTH_PX]
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The README's pictures of issue 6 (docs/*.png): sketches of the Jacksboro fault sample DEM that
+# The pictures of docs/sketch.md (issue 6) (docs/*.png): sketches of the Jacksboro fault sample DEM that
 # `make demo` builds, made headless with qgis_process and drawn by QGIS's own renderer with the
 # style each output carries.  Run `make demo` first.  Work files go to build/pictures/.
 set -euo pipefail

@@ -1,9 +1,9 @@
 """terrainsketch:sketch beyond the thesis (issue 6), end to end: any azimuth, depth cueing,
-depth-dependent detail, tick symbolism and the plan-oblique recipe of the README.
+depth-dependent detail, tick symbolism and the plan-oblique recipe (docs/recipes.md).
 
 Through processing.run (in this process) and through qgis_process on a real DEM.  Outputs are
 read back from the written GeoPackages and checked against the DEM itself, the cardinal views,
-the README's own recipe, and pictures rendered by QGIS.
+the recipe as docs/recipes.md writes it, and pictures rendered by QGIS.
 """
 import math
 import re
@@ -16,7 +16,7 @@ ALG = "terrainsketch:sketch"
 TYPE_KEYS = ("POS_PARALLEL", "POS_ORTHOGONAL", "NEG_ORTHOGONAL", "NEG_PARALLEL")
 SPEC_FIELDS = ["stroke_type", "profile", "first_cell", "last_cell", "n_cells", "n_core",
                "max_rating"]
-README = Path(__file__).resolve().parent.parent / "README.md"
+RECIPES = Path(__file__).resolve().parent.parent / "docs" / "recipes.md"
 
 
 def parameters(dem, out_dir, tag, **extra):
@@ -421,16 +421,16 @@ def test_ticks_render_as_vertical_marks(run, write_dem, tmp_path):
 # ---------------------------------------------------------------- plan-oblique recipe
 
 def readme_block(marker):
-    """The fenced code block after ``<!-- marker -->`` in the README."""
-    text = README.read_text()
+    """The fenced code block after ``<!-- marker -->`` in docs/recipes.md."""
+    text = RECIPES.read_text()
     found = re.search(r"<!-- " + re.escape(marker) + r" -->\s*```[a-z]*\n(.*?)```", text, re.S)
-    assert found, f"README has no block marked {marker}"
+    assert found, f"docs/recipes.md has no block marked {marker}"
     return found.group(1).strip()
 
 
 def test_plan_oblique_recipe_lines_up_other_layers(run, write_dem, tmp_path):
-    """README recipe: the south view with separation = cell size; points and lines draped on
-    the DEM and shifted up by VE (z - z_min) with the README's expressions land exactly on the
+    """The recipe (docs/recipes.md): the south view with separation = cell size; points and lines draped on
+    the DEM and shifted up by VE (z - z_min) with the recipe's expressions land exactly on the
     sketch: a point at a cell centre onto the layout vertex of that cell, a road along a row
     onto that row's profile wherever the profile is drawn."""
     import processing

@@ -12,7 +12,7 @@ Each case ends in one of two ways:
 Either way the input folder is byte-identical afterwards: same files (no NAME.aux.xml left by
 QGIS's statistics), same contents.
 
-What the plugin does with each case is documented in the README ("Bad input").
+What the plugin does with each case is documented in docs/bad-input.md.
 """
 import hashlib
 import math
