@@ -379,3 +379,145 @@ def test_walk_refused_clearly_without_the_panorama_algorithm(animate, dem, tmp_p
                        match="the panorama algorithm is not available"):
         animate(dem, tmp_path / "out", KIND=1, PATH=path, SPACING=100.0)
     assert not (tmp_path / "out").exists()
+
+
+# ---------------------------------------------------------------------------- walk (stub)
+
+
+def _stub_panorama_class():
+    """A stand-in for terrainsketch:panorama with SPEC section 10's parameter ids: it records
+    what it is asked and draws a 'skyline' as the panorama's mapping would place one, X = x_P +
+    F (theta - AZIMUTH), Y = y_P + F VE alpha, with a made-up elevation angle."""
+    import math
+
+    from qgis.core import (QgsFeature, QgsFeatureSink, QgsField, QgsFields, QgsGeometry,
+                           QgsPointXY, QgsProcessing, QgsProcessingAlgorithm,
+                           QgsProcessingParameterBand, QgsProcessingParameterEnum,
+                           QgsProcessingParameterFeatureSink, QgsProcessingParameterNumber,
+                           QgsProcessingParameterPoint, QgsProcessingParameterRasterLayer,
+                           QgsWkbTypes)
+    from qgis.PyQt.QtCore import QVariant
+
+    class StubPanorama(QgsProcessingAlgorithm):
+        calls = []
+        FOCAL = 1000.0
+
+        def name(self):
+            return "panorama"
+
+        def displayName(self):  # noqa: N802
+            return "stub panorama"
+
+        def createInstance(self):  # noqa: N802
+            return StubPanorama()
+
+        def initAlgorithm(self, config=None):  # noqa: N802
+            self.addParameter(QgsProcessingParameterRasterLayer("INPUT", "DEM"))
+            self.addParameter(QgsProcessingParameterBand("BAND", "Band", 1, "INPUT"))
+            self.addParameter(QgsProcessingParameterEnum("METRIC", "Metric", ["a", "b", "c"]))
+            self.addParameter(QgsProcessingParameterPoint("OBSERVER", "Observer"))
+            for name, default in (("Z_FACTOR", 1.0), ("AZIMUTH", 0.0), ("FIELD_OF_VIEW", 360.0),
+                                  ("VERTICAL_EXAGGERATION", 1.5), ("OBSERVER_HEIGHT", 1.7),
+                                  ("TOL_POS_PARALLEL", 2.5)):
+                self.addParameter(QgsProcessingParameterNumber(
+                    name, name, QgsProcessingParameterNumber.Type.Double, default))
+            for name in ("OUTPUT_STROKES", "OUTPUT_LAYOUT"):
+                self.addParameter(QgsProcessingParameterFeatureSink(
+                    name, name, QgsProcessing.SourceType.TypeVectorLine))
+
+        def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
+            dem = self.parameterAsRasterLayer(parameters, "INPUT", context)
+            observer = self.parameterAsPoint(parameters, "OBSERVER", context, dem.crs())
+            values = {name: self.parameterAsDouble(parameters, name, context) for name in (
+                "AZIMUTH", "FIELD_OF_VIEW", "VERTICAL_EXAGGERATION", "OBSERVER_HEIGHT",
+                "TOL_POS_PARALLEL")}
+            StubPanorama.calls.append(dict(values, x=observer.x(), y=observer.y()))
+            fields = QgsFields()
+            fields.append(QgsField("stroke_type", QVariant.String))
+            outputs = {}
+            for name in ("OUTPUT_STROKES", "OUTPUT_LAYOUT"):
+                sink, outputs[name] = self.parameterAsSink(
+                    parameters, name, context, fields, QgsWkbTypes.Type.LineString, dem.crs())
+                fov = math.radians(values["FIELD_OF_VIEW"])
+                points = []
+                for j in range(41):
+                    offset = -fov / 2 + fov * j / 40
+                    alpha = 0.02 + 0.01 * math.sin(3 * offset + len(StubPanorama.calls))
+                    points.append(QgsPointXY(
+                        observer.x() + self.FOCAL * offset,
+                        observer.y() + self.FOCAL * values["VERTICAL_EXAGGERATION"] * alpha))
+                feature = QgsFeature(fields)
+                feature.setAttributes(["skyline"])
+                feature.setGeometry(QgsGeometry.fromPolylineXY(points))
+                sink.addFeature(feature, QgsFeatureSink.Flag.FastInsert)
+            return outputs
+
+    return StubPanorama
+
+
+@pytest.fixture()
+def stub_panorama(terrain_sketch_provider):
+    from qgis.core import QgsApplication
+
+    if QgsApplication.processingRegistry().algorithmById("terrainsketch:panorama") is not None:
+        pytest.skip("the real panorama algorithm is installed")
+    stub = _stub_panorama_class()
+    stub.calls.clear()
+    assert terrain_sketch_provider.addAlgorithm(stub())
+    yield stub
+    terrain_sketch_provider.refreshAlgorithms()  # the provider's own algorithms again
+    assert QgsApplication.processingRegistry().algorithmById("terrainsketch:panorama") is None
+
+
+def test_walk_frames_one_per_observer_in_order(animate, dem, tmp_path, stub_panorama):
+    """A path east then north across the DEM (30 x 40 cells of 30 m): observers every 200 m
+    from its start, each looking along the path, in the path's order."""
+    x0, y_top = GT[0], GT[3]
+    path = line_layer(tmp_path, "path", [(x0 + 100, y_top - 800), (x0 + 700, y_top - 800),
+                                         (x0 + 700, y_top - 200)])  # 600 m east, 600 m north
+    log = Log()
+    result = animate(dem, tmp_path, log, KIND=1, PATH=path, SPACING=200.0, TOL_POS_PARALLEL=4.0,
+                     FRAME_LABELS=True)
+    folder = Path(result["OUTPUT_FOLDER"])
+    assert result["FRAME_COUNT"] == 7
+    assert frame_files(folder) == ["frame_{0:04d}.png".format(i) for i in range(7)]
+    frames = index(folder)["frames"]
+    assert [f["distance"] for f in frames] == pytest.approx([0, 200, 400, 600, 800, 1000, 1200])
+    calls = stub_panorama.calls
+    assert [(c["x"], c["y"]) for c in calls] == pytest.approx(
+        [(x0 + 100 + 200 * i, y_top - 800) for i in range(4)]
+        + [(x0 + 700, y_top - 800 + 200 * i) for i in range(1, 4)])
+    # Facing along the path: east, at the corner north-east (the chord across it), then north
+    # (true bearings: the DEM lies on UTM 10's central meridian, where grid north is true).
+    assert [c["AZIMUTH"] for c in calls] == pytest.approx([90, 90, 90, 45, 0, 0, 0], abs=0.05)
+    # The panorama's parameters: this run's tolerance, the walk's defaults for the rest.
+    assert {c["TOL_POS_PARALLEL"] for c in calls} == {4.0}
+    assert {c["VERTICAL_EXAGGERATION"] for c in calls} == {1.5}
+    assert {c["FIELD_OF_VIEW"] for c in calls} == {120.0}
+    assert [c["OBSERVER_HEIGHT"] for c in calls] == pytest.approx([1.7] * 7)
+    # One size, and the observer's eye at one place on every frame: the centre line, one height
+    sizes = {grey(folder / f["file"]).shape for f in frames}
+    assert len(sizes) == 1
+    for f in frames:
+        (xmin, ymin, xmax, ymax), (px, py) = f["extent"], f["pivot"]
+        assert (px, py) == pytest.approx(f["observer"])
+        assert (xmin + xmax) / 2 == pytest.approx(px)
+        assert (py - ymin) == pytest.approx(frames[0]["pivot"][1] - frames[0]["extent"][1])
+    # The GIF has them all.
+    from PIL import Image
+
+    with Image.open(result["OUTPUT_GIF"]) as gif:
+        assert gif.n_frames == 7
+
+
+def test_walk_leaves_out_observers_off_the_dem(animate, dem, tmp_path, stub_panorama):
+    x0, y_top = GT[0], GT[3]
+    # 400 m on the DEM, then 600 m beyond its eastern edge (40 cells of 30 m: 1200 m wide)
+    path = line_layer(tmp_path, "path", [(x0 + 800, y_top - 450), (x0 + 1800, y_top - 450)])
+    log = Log()
+    result = animate(dem, tmp_path, log, KIND=1, PATH=path, SPACING=200.0)
+    # Observers 800, 1000 and 1200 m east of the DEM's west edge (the last on its east edge)
+    assert result["FRAME_COUNT"] == 3
+    assert any("3 of the 6 observers" in w for w in log.warnings), log.warnings
+    assert [f["distance"] for f in index(result["OUTPUT_FOLDER"])["frames"]] == \
+        pytest.approx([0, 200, 400])
