@@ -521,3 +521,35 @@ def test_walk_leaves_out_observers_off_the_dem(animate, dem, tmp_path, stub_pano
     assert any("3 of the 6 observers" in w for w in log.warnings), log.warnings
     assert [f["distance"] for f in index(result["OUTPUT_FOLDER"])["frames"]] == \
         pytest.approx([0, 200, 400])
+
+
+# ---------------------------------------------------------------------------- real DEMs
+
+
+@pytest.mark.parametrize("name, z_factor, azimuths, truths", [
+    # 10 m, metres: south, a diagonal, west
+    ("msh_2_nad83.tif", 1.0, (180.0, 270.0, 45.0), {0: dict(VIEW=0), 1: dict(VIEW=4,
+                                                                              AZIMUTH=225.0),
+                                                   2: dict(VIEW=1)}),
+    # 30 m, elevations in feet, a collar of nodata; turning the other way: east, north
+    ("sanfranciscos.dem", 0.3048, (90.0, 0.0, -45.0), {0: dict(VIEW=3), 1: dict(VIEW=4,
+                                                                                 AZIMUTH=45.0),
+                                                      2: dict(VIEW=2)}),
+])
+def test_turntable_on_real_dems(animate, shared_data, tmp_path, name, z_factor, azimuths, truths):
+    from PIL import Image
+
+    dem = shared_data / "real" / name
+    start, end, step = azimuths
+    result = animate(dem, tmp_path, START=start, END=end, STEP=step, Z_FACTOR=z_factor)
+    folder = Path(result["OUTPUT_FOLDER"])
+    frames = index(folder)["frames"]
+    assert result["FRAME_COUNT"] == len(frames) == 3
+    assert frame_files(folder) == [f["file"] for f in frames]
+    assert len({grey(folder / f["file"]).shape for f in frames}) == 1
+    for i, extra in truths.items():
+        truth = sketch_export(dem, tmp_path, f"truth{i}", frames[i]["extent"], Z_FACTOR=z_factor,
+                              **extra)
+        assert np.array_equal(rgba(folder / frames[i]["file"]), rgba(truth)), (name, i)
+    with Image.open(result["OUTPUT_GIF"]) as gif:
+        assert gif.n_frames == 3
