@@ -148,6 +148,30 @@ def test_turntable_frames_in_order_each_the_sketch_export(animate, dem, tmp_path
     assert all(not np.array_equal(a, b) for a, b in zip(pictures, pictures[1:]))
 
 
+SKETCH_CHOICES = {"TOLERANCE_MODE": 1, "TOL_POS_PARALLEL": 2000.0, "TOL_POS_ORTHOGONAL": 3000.0,
+                  "TOL_NEG_ORTHOGONAL": 3000.0, "TOL_NEG_PARALLEL": 3000.0,
+                  "DRAW_NEG_PARALLEL": True, "DRAW_POS_ORTHOGONAL": False,
+                  "EXTEND_LEFT_POS_PARALLEL": 1, "EXTEND_RIGHT_NEG_ORTHOGONAL": 2,
+                  "SIMPLIFY_METHOD": 1, "SIMPLIFY_TOLERANCE": 3.0, "VERTICAL_EXAGGERATION": 2.0,
+                  "PROFILE_SEPARATION": 12.0, "HORIZON": False, "DEPTH_CUEING": 1,
+                  "DEPTH_DETAIL": 1.5, "NEG_PARALLEL_SYMBOL": 1}
+
+
+def test_the_sketch_parameters_reach_every_frame(animate, dem, tmp_path):
+    """Every sketch parameter under its own id, away from its default, gives the frames that
+    terrainsketch:sketch gives with it."""
+    result = animate(dem, tmp_path, START=180.0, END=240.0, STEP=60.0, **SKETCH_CHOICES)
+    folder = Path(result["OUTPUT_FOLDER"])
+    frames = index(folder)["frames"]
+    for i, extra in enumerate((dict(VIEW=0), dict(VIEW=4, AZIMUTH=240.0))):
+        truth = sketch_export(dem, tmp_path, f"truth{i}", frames[i]["extent"],
+                              **dict(SKETCH_CHOICES, **extra))
+        assert np.array_equal(rgba(folder / frames[i]["file"]), rgba(truth)), i
+    default = animate(dem, tmp_path / "default", START=180.0, END=180.0)
+    assert not np.array_equal(rgba(folder / "frame_0000.png"),
+                              rgba(Path(default["OUTPUT_FOLDER"]) / "frame_0000.png"))
+
+
 def test_one_page_frame_for_all_frames(animate, dem, tmp_path):
     """Every frame shows a rectangle of one size, with the DEM's centre (on the ground) at
     one place: on the page's vertical centre line and at one height."""
