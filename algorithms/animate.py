@@ -317,7 +317,7 @@ class Animate(TerrainSketchAlgorithm):
             count = len(plan.stations)
         steps = QgsProcessingMultiStepFeedback(plan.steps + 1, feedback)
         staged = frames.StagedFrames(self.OUTPUT_FOLDER, targets["folder"], count)
-        temporaries = []
+        temporaries, created = [], []
         try:
             writer = frames.PageWriter(context.project() or QgsProject.instance(),
                                        page["width"], page["height"], page["margin"],
@@ -327,13 +327,13 @@ class Animate(TerrainSketchAlgorithm):
             self.check_cancelled(steps)
             staged.write_index(dict(index, page={k: page[k] for k in (
                 "width", "height", "margin", "dpi")}, layout_crs=layout_crs.authid()))
-            results = self._encode(staged, targets, page, steps, temporaries)
+            results = self._encode(staged, targets, page, steps, temporaries, created)
             self.check_cancelled(steps)
             # Everything is complete: move it all into place.
             results[self.OUTPUT_FOLDER] = staged.commit()
             for temporary, final in temporaries:
                 os.replace(temporary, final)
-            temporaries = []
+            temporaries, created = [], []
         except Cancelled:
             raise QgsProcessingException(self.tr("Cancelled: nothing was written.")) from None
         finally:
@@ -341,6 +341,11 @@ class Animate(TerrainSketchAlgorithm):
             for temporary, _ in temporaries:
                 if os.path.exists(temporary):
                     os.remove(temporary)
+            for folder in created:  # deepest first; only if still empty
+                try:
+                    os.rmdir(folder)
+                except OSError:
+                    pass
         results[self.FRAME_COUNT] = count
         feedback.pushInfo(self.tr("Wrote {0} frames into {1}.").format(
             count, results[self.OUTPUT_FOLDER]))
@@ -590,36 +595,55 @@ class Animate(TerrainSketchAlgorithm):
 
     # ------------------------------------------------------------------ GIF and MP4
 
-    def _encode(self, staged, targets, page, feedback, temporaries):
+    def _encode(self, staged, targets, page, feedback, temporaries, created):
+        """The GIF and the MP4 from the staged frames, into temporary files (listed in
+        ``temporaries`` with their destinations; folders made for them in ``created``)."""
         results = {self.OUTPUT_GIF: None, self.OUTPUT_MP4: None}
-        finals = {}
-        if targets["gif"]:
-            feedback.pushInfo(self.tr("Encoding the GIF ..."))
-            temporary = frames.write_gif(staged.staged_paths(), targets["gif"],
-                                         page["duration"], feedback.isCanceled)
-            self.check_cancelled(feedback)
-            temporaries.append((temporary, targets["gif"]))
-            finals[self.OUTPUT_GIF] = targets["gif"]
-        if targets["mp4"]:
-            ffmpeg = frames.ffmpeg_path()
-            if ffmpeg is None:
-                feedback.pushWarning(self.tr(
-                    "OUTPUT_MP4: ffmpeg is not installed (not found on PATH), so no MP4 was "
-                    "written; install ffmpeg (Debian: apt install ffmpeg) for one. The frames "
-                    "and the GIF are written."))
+        ffmpeg = frames.ffmpeg_path() if targets["mp4"] else None
+        if targets["mp4"] and ffmpeg is None:
+            feedback.pushWarning(self.tr(
+                "OUTPUT_MP4: ffmpeg is not installed (not found on PATH), so no MP4 was "
+                "written; install ffmpeg (Debian: apt install ffmpeg) for one. The frames "
+                "and the GIF are written."))
+        jobs = [name for name, wanted in ((self.OUTPUT_GIF, targets["gif"]),
+                                          (self.OUTPUT_MP4, ffmpeg)) if wanted]
+        for n, name in enumerate(jobs):
+            final = targets["gif"] if name == self.OUTPUT_GIF else targets["mp4"]
+
+            def progress(fraction, n=n):
+                feedback.setProgress(100.0 * (n + fraction) / len(jobs))
+                return not feedback.isCanceled()
+
+            created.extend(_make_folders(os.path.dirname(os.path.abspath(final))))
+            if name == self.OUTPUT_GIF:
+                feedback.pushInfo(self.tr("Encoding the GIF ..."))
+                temporary = frames.write_gif(staged.staged_paths(), final, page["duration"],
+                                             progress)
             else:
                 feedback.pushInfo(self.tr("Encoding the MP4 with {0} ...").format(ffmpeg))
                 digits = len(frames.frame_name(0, staged.count)) - len("frame_.png")
                 pattern = os.path.join(staged.staging, "frame_%0{0}d.png".format(digits))
-                temporary = frames.write_mp4(ffmpeg, pattern, targets["mp4"],
-                                             page["duration"], feedback.isCanceled)
-                self.check_cancelled(feedback)
-                temporaries.append((temporary, targets["mp4"]))
-                finals[self.OUTPUT_MP4] = targets["mp4"]
-        for final in finals.values():
-            os.makedirs(os.path.dirname(os.path.abspath(final)), exist_ok=True)
-        results.update(finals)
+                temporary = frames.write_mp4(ffmpeg, pattern, staged.count, final,
+                                             page["duration"], progress)
+            if temporary is not None:
+                temporaries.append((temporary, final))
+            self.check_cancelled(feedback)
+            results[name] = final
         return results
+
+
+def _make_folders(folder):
+    """Create ``folder`` and its missing parents; the ones made, deepest first."""
+    missing = []
+    while folder and not os.path.isdir(folder):
+        missing.append(folder)
+        parent = os.path.dirname(folder)
+        if parent == folder:
+            break
+        folder = parent
+    for path in reversed(missing):
+        os.mkdir(path)
+    return missing
 
 
 # ---------------------------------------------------------------------------- the two kinds

@@ -222,16 +222,16 @@ class PageWriter:
 # ---------------------------------------------------------------------------- GIF and MP4
 
 
-def write_gif(frame_paths, path, duration_ms, is_cancelled):
+def write_gif(frame_paths, path, duration_ms, progress):
     """An endlessly looping grey GIF of the frames (GIF_LEVELS levels of grey),
     ``duration_ms`` each, into a temporary file beside ``path``; returns that file (the caller
-    moves it into place), or None when cancelled."""
+    moves it into place), or None when progress(fraction) returned False (cancelled)."""
     from PIL import Image  # Debian's python3-pil
 
     palette = [level for grey in range(256) for level in (grey, grey, grey)]
     images = []
-    for frame in frame_paths:
-        if is_cancelled():
+    for i, frame in enumerate(frame_paths):
+        if progress(0.9 * i / len(frame_paths)) is False:
             return None
         with Image.open(frame) as image:
             grey = image.convert("L").point(GIF_GREYS)
@@ -260,15 +260,16 @@ def _encoders(ffmpeg):
     return done.stdout
 
 
-def write_mp4(ffmpeg, pattern, path, duration_ms, is_cancelled):
-    """An MP4 of the numbered frames ``pattern`` (an ffmpeg %0Nd pattern) at 1000 /
+def write_mp4(ffmpeg, pattern, count, path, duration_ms, progress):
+    """An MP4 of the ``count`` numbered frames ``pattern`` (an ffmpeg %0Nd pattern) at 1000 /
     duration_ms frames a second, into a temporary file beside ``path``; returns it, or None
-    when cancelled (ffmpeg is stopped and its file removed).  Raises QgsProcessingException
-    when ffmpeg fails."""
+    when progress(fraction) returned False (ffmpeg is stopped and its file removed).  Raises
+    QgsProcessingException when ffmpeg fails."""
     codec = (["-c:v", "libx264", "-crf", "20", "-preset", "medium"]
              if "libx264" in _encoders(ffmpeg) else ["-c:v", "mpeg4", "-q:v", "3"])
     temporary = temporary_beside(path)
-    command = [ffmpeg, "-nostdin", "-y", "-loglevel", "error",
+    report = temporary_beside(path + ".progress")
+    command = [ffmpeg, "-nostdin", "-y", "-loglevel", "error", "-progress", report,
                "-framerate", "1000/{0:d}".format(int(duration_ms)), "-i", pattern,
                # yuv420p wants even sizes: pad with white
                "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2:color=white,format=yuv420p",
@@ -279,7 +280,7 @@ def write_mp4(ffmpeg, pattern, path, duration_ms, is_cancelled):
         process = subprocess.Popen(command, stdin=subprocess.DEVNULL,
                                    stdout=subprocess.DEVNULL, stderr=stderr)
         while process.poll() is None:
-            if is_cancelled():
+            if progress(_frames_done(report) / max(count, 1)) is False:
                 process.kill()
                 process.wait()
                 return None
@@ -294,5 +295,17 @@ def write_mp4(ffmpeg, pattern, path, duration_ms, is_cancelled):
         return temporary
     finally:
         stderr.close()
+        if os.path.exists(report):
+            os.remove(report)
         if not finished and os.path.exists(temporary):
             os.remove(temporary)
+
+
+def _frames_done(report):
+    """The last 'frame=N' ffmpeg's -progress wrote so far (0 before the first)."""
+    try:
+        with open(report, encoding="ascii", errors="replace") as f:
+            found = re.findall(r"^frame=(\d+)", f.read(), re.MULTILINE)
+    except OSError:
+        return 0
+    return int(found[-1]) if found else 0

@@ -271,9 +271,28 @@ def test_cancel_writes_nothing(animate, dem, tmp_path, moment):
     out.mkdir()
     log = Log(cancel_when=lambda text: text.startswith(moment))
     with pytest.raises(QgsProcessingException, match="Cancelled"):
-        animate(dem, out, log, OUTPUT_MP4=str(out / "anim.mp4"))
+        # the GIF and the MP4 into folders that do not exist yet
+        animate(dem, out, log, OUTPUT_GIF=str(out / "gif" / "anim.gif"),
+                OUTPUT_MP4=str(out / "videos" / "mp4" / "anim.mp4"))
     assert any(text.startswith(moment) for text in log.info)
     assert sorted(os.listdir(out)) == [], os.listdir(out)
+
+
+def test_outputs_into_new_folders(animate, dem, tmp_path):
+    result = animate(dem, tmp_path, OUTPUT_FOLDER=str(tmp_path / "a" / "b" / "frames"),
+                     OUTPUT_GIF=str(tmp_path / "gif" / "anim.gif"),
+                     OUTPUT_MP4=str(tmp_path / "videos" / "mp4" / "anim.mp4"))
+    assert len(frame_files(tmp_path / "a" / "b" / "frames")) == 4
+    assert os.path.isfile(tmp_path / "gif" / "anim.gif")
+    assert result["OUTPUT_MP4"] is None or os.path.isfile(result["OUTPUT_MP4"])
+    assert oct(os.stat(tmp_path / "a" / "b" / "frames").st_mode & 0o777) == oct(
+        0o777 & ~_umask())  # a folder as any other, not mkdtemp's private one
+
+
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def test_cancel_leaves_an_existing_folder_as_it_was(animate, dem, tmp_path):
