@@ -14,10 +14,14 @@ measured in the same run by timing the steps the algorithm calls (wrapped for th
   render     drawing and writing each PNG through exportlayout's print layout
   gif, mp4   encoding
 
-Target (issue 16): 36 frames within 60 s on the development machine.  Absolute times depend on
-the machine and its load; the shares much less.
+Then, in the same run, the way round animate: terrainsketch:sketch (VIEW 4, AZIMUTH) and
+terrainsketch:exportlayout per frame, for the first --compare frames (default 6), timed per
+frame against animate's per-frame time.
 
-Usage: bench_animate.py [--frames N] [--keep DIR]
+Target (issue 16): 36 frames within 60 s on the development machine.  Absolute times depend on
+the machine and its load; the shares and the ratio much less.
+
+Usage: bench_animate.py [--frames N] [--compare N] [--keep DIR]
 """
 import argparse
 import functools
@@ -67,6 +71,8 @@ def _timed(owner, name, bucket, totals, exclusive_of=()):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--frames", type=int, default=36)
+    parser.add_argument("--compare", type=int, default=6,
+                        help="frames made the way round (sketch + exportlayout), 0: none")
     parser.add_argument("--keep", help="write the outputs into this folder and keep them")
     args = parser.parse_args()
 
@@ -139,6 +145,23 @@ def main():
     for what, path in sizes.items():
         if path and os.path.isfile(path):
             print(f"  {what} size        {os.path.getsize(path) / 1e6:7.2f} MB")
+    if args.compare > 0:
+        azimuth.CACHE.clear()
+        start = time.perf_counter()
+        for i in range(args.compare):
+            value = 180.0 + 10.0 * i
+            layout_path = str(work / f"compare_{i}_layout.gpkg")
+            processing.run("terrainsketch:sketch", {
+                "INPUT": str(dem), "BAND": 1, "VIEW": 4 if value % 90 else 0, "AZIMUTH": value,
+                "OUTPUT_STROKES": str(work / f"compare_{i}_strokes.gpkg"),
+                "OUTPUT_LAYOUT": layout_path})
+            processing.run("terrainsketch:exportlayout", {
+                "LAYOUT": layout_path, "WIDTH": 160.0, "HEIGHT": 90.0, "MARGIN": 4.0,
+                "DPI": 150, "OUTPUT_PNG": str(work / f"compare_{i}.png")})
+        each = (time.perf_counter() - start) / args.compare
+        print(f"  sketch + exportlayout per frame (first {args.compare} azimuths): {each:.2f} s a "
+              f"frame, {each / (total / count):.1f} x animate's (which also writes the GIF and "
+              "MP4)")
     if not args.keep:
         shutil.rmtree(work, ignore_errors=True)
     QgsApplication.processingRegistry().removeProvider(provider)
