@@ -17,7 +17,7 @@ import numpy as np
 from qgis.core import (
     Qgis,
     QgsApplication,
-    QgsCoordinateReferenceSystem,
+    QgsCategorizedSymbolRenderer,
     QgsCoordinateTransform,
     QgsDistanceArea,
     QgsFeatureRequest,
@@ -37,6 +37,7 @@ from qgis.core import (
     QgsProcessingUtils,
     QgsProject,
     QgsReferencedPointXY,
+    QgsRendererCategory,
     QgsWkbTypes,
 )
 
@@ -85,11 +86,20 @@ DEFAULT_EXAGGERATION = {TURNTABLE: 3.0, WALK: 1.5}  # the sketch's and the panor
 
 
 def _panorama_class():
+    """The class of terrainsketch:panorama (algorithms/panorama.py), or None without it."""
     try:
-        from .panorama import Panorama
+        from . import panorama
     except ImportError:
         return None
-    return Panorama
+    for value in vars(panorama).values():
+        if (isinstance(value, type) and issubclass(value, TerrainSketchAlgorithm)
+                and value is not TerrainSketchAlgorithm and value.__module__ == panorama.__name__):
+            try:
+                if value().name() == "panorama":
+                    return value
+            except Exception:  # noqa: BLE001 -- not an algorithm we can make: no definitions
+                continue
+    return None
 
 
 class Animate(TerrainSketchAlgorithm):
@@ -509,8 +519,8 @@ class Animate(TerrainSketchAlgorithm):
         if QgsWkbTypes.geometryType(source.wkbType()) != QgsWkbTypes.GeometryType.LineGeometry:
             raise QgsProcessingException(self.tr("PATH must be a line layer."))
         # A degenerate line is QGIS's "invalid geometry": say what is wrong with it here.
-        for feature in source.getFeatures(
-                QgsFeatureRequest(), QgsProcessingFeatureSource.Flag.FlagSkipGeometryValidityChecks):
+        skip_checks = QgsProcessingFeatureSource.Flag.FlagSkipGeometryValidityChecks
+        for feature in source.getFeatures(QgsFeatureRequest(), skip_checks):
             geometry = feature.geometry()
             if geometry is None or geometry.isEmpty():
                 continue
@@ -532,8 +542,10 @@ class Animate(TerrainSketchAlgorithm):
         if not (math.isfinite(spacing) and spacing > 0):
             raise QgsProcessingException(self.tr(
                 "SPACING must be greater than 0 metres, not {0}.").format(spacing))
-        transform = QgsCoordinateTransform(path_crs if path_crs.isValid() else layout_crs,
-                                           layout_crs, context.transformContext())
+        # A path without a CRS is taken to be in the DEM's.
+        transform = QgsCoordinateTransform(
+            path_crs if path_crs.isValid() else dem_input.layer.crs(), layout_crs,
+            context.transformContext())
         layout_xy = np.array([(p.x(), p.y()) for p in (
             transform.transform(QgsPointXY(x, y)) for x, y in path_xy.tolist())])
         metres = grid.height_scale and 1.0 / grid.height_scale  # metres per layout unit
@@ -765,6 +777,12 @@ class WalkPlan:
         strokes = QgsProcessingUtils.mapLayerFromString(result["OUTPUT_STROKES"], self.context)
         if strokes is not None:  # not needed: free it now
             self.context.temporaryLayerStore().removeMapLayer(strokes.id())
+        if layer is None or not layer.isValid():
+            raise QgsProcessingException(self.alg.tr(
+                "The panorama {0:g} m along PATH gave no layout layer.").format(
+                    station.distance * self.metres))
+        if not isinstance(layer.renderer(), QgsCategorizedSymbolRenderer):
+            styles.apply_style(layer, _panorama_renderer)  # unstyled: the thesis's symbols
         return layer
 
     def draw(self, alg, writer, staged, steps, layout_crs):
@@ -804,6 +822,14 @@ class WalkPlan:
                 if layer is not None and store.mapLayer(layer.id()) is not None:
                     store.removeMapLayer(layer.id())
         return {"kind": "walk", "frames": entries}
+
+
+def _panorama_renderer(layer):
+    """The sketch's symbols and the skyline (black, solid) for a panorama layout."""
+    renderer = styles.sketch_renderer_for(layer)
+    renderer.addCategory(QgsRendererCategory(
+        "skyline", styles.stroke_symbol("0,0,0,255", "solid"), "skyline"))
+    return renderer
 
 
 def _observer_in_layout(layer, fallback):

@@ -131,8 +131,9 @@ def main():
     count = result["FRAME_COUNT"]
     print(f"terrainsketch:animate, turntable of the demo DEM (403 x 344 cells): {count} frames, "
           f"944 x 531 pixels, GIF{' and MP4' if ffmpeg else ' (no ffmpeg: no MP4)'}")
+    met = total <= TARGET_SECONDS * count / 36
     print(f"  end to end      {total:7.2f} s   ({total / count:.2f} s a frame; target "
-          f"{TARGET_SECONDS:.0f} s for 36: {'met' if total <= TARGET_SECONDS * count / 36 else 'MISSED'})")
+          f"{TARGET_SECONDS:.0f} s for 36: {'met' if met else 'MISSED'})")
     accounted = 0.0
     for bucket in ("rating", "hidden", "sketch", "layers", "render", "gif", "mp4"):
         seconds = totals[bucket]
