@@ -267,6 +267,9 @@ def leftovers(folder):
 def test_cancel_writes_nothing(animate, dem, tmp_path, moment):
     from qgis.core import QgsProcessingException
 
+    if moment == "Encoding the MP4" and shutil.which("ffmpeg") is None:
+        pytest.skip("ffmpeg is not installed: no MP4 to cancel")
+
     out = tmp_path / "out"
     out.mkdir()
     log = Log(cancel_when=lambda text: text.startswith(moment))
@@ -439,7 +442,7 @@ def _stub_panorama_class():
                            QgsProcessingParameterFeatureSink, QgsProcessingParameterNumber,
                            QgsProcessingParameterPoint, QgsProcessingParameterRasterLayer,
                            QgsWkbTypes)
-    from qgis.PyQt.QtCore import QVariant
+    from terrain_sketch.algorithms.compat import FIELD_STRING
 
     class StubPanorama(QgsProcessingAlgorithm):
         calls = []
@@ -476,7 +479,7 @@ def _stub_panorama_class():
                 "TOL_POS_PARALLEL")}
             StubPanorama.calls.append(dict(values, x=observer.x(), y=observer.y()))
             fields = QgsFields()
-            fields.append(QgsField("stroke_type", QVariant.String))
+            fields.append(QgsField("stroke_type", FIELD_STRING))
             outputs = {}
             for name in ("OUTPUT_STROKES", "OUTPUT_LAYOUT"):
                 sink, outputs[name] = self.parameterAsSink(
