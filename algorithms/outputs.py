@@ -170,7 +170,9 @@ def replace_with(name, temporary, destination):
         raise QgsProcessingException(tr(
             "{0}: could not replace '{1}': {2}.").format(
                 name, destination, error.strerror or error)) from None
-    stale = [destination + ".aux.xml", destination + ".ovr"]
+    # A view record beside the old file (view_record_store) describes the old layout.
+    stale = [destination + ".aux.xml", destination + ".ovr",
+             os.path.splitext(destination)[0] + ".tsview.json"]
     if QFileInfo(destination).suffix().lower() == "shp":
         stale += [os.path.join(folder, final_stem + ext) for ext in _SHAPEFILE_SIDECARS]
     for path in stale:
@@ -237,6 +239,7 @@ class StagedSinks:
         self.context = context
         self._staged = []  # (handle, temporary, final, name, definition value)
         self._direct = []
+        self._finishers = []  # (output name, function): see finish_with
 
     def __enter__(self):
         return self
@@ -265,6 +268,7 @@ class StagedSinks:
         if sink is None:  # an optional output not asked for: QGIS's answer, as it gives it
             return sink, dest_id
         handle = _Sink(sink, name, dest_id)
+        handle.dest_id = dest_id
         self._direct.append(handle)
         return handle, dest_id
 
@@ -290,12 +294,28 @@ class StagedSinks:
         self._staged.append((handle, temporary, final, name, value))
         return handle, final
 
+    def finish_with(self, name, function):
+        """Call ``function(temporary, destination)`` for output ``name`` at commit, after its
+        sink is closed and before it replaces its destination: ``temporary`` is the complete
+        staged file (None when the output is not staged: a memory layer, a URI), destination
+        the output's id.  What it adds to the temporary file (metadata, a sidecar sharing its
+        stem) is renamed with it; if it raises, nothing is committed."""
+        self._finishers.append((name, function))
+
     def commit(self):
-        """Close every sink and move the staged files over their destinations."""
+        """Close every sink, finish them, and move the staged files over their destinations."""
         for handle in self._direct:
             handle.close()
         for handle, _, _, _, _ in self._staged:
             handle.close()
+        for output, function in self._finishers:
+            for _, temporary, final, name, _ in self._staged:
+                if name == output:
+                    function(temporary, final)
+            for handle in self._direct:
+                if handle.name == output:
+                    function(None, handle.dest_id)
+        self._finishers = []
         for _, temporary, final, name, value in self._staged:
             replace_with(name, temporary, final)
             if isinstance(value, QgsProcessingOutputLayerDefinition) and \
@@ -308,6 +328,7 @@ class StagedSinks:
         self._direct = []
 
     def discard(self):
+        self._finishers = []
         for handle, temporary, _, _, _ in self._staged:
             try:
                 handle.close()

@@ -28,7 +28,7 @@ from qgis.core import (
 
 from ..core import azimuth, corecells, rating, sketch, views
 from ..core.errors import Cancelled
-from . import any_direction, raster_input, style_variants, styles
+from . import any_direction, raster_input, style_variants, styles, view_record_store
 from . import common_parameters as common
 from .base import TerrainSketchAlgorithm
 from .compat import FIELD_DOUBLE, FIELD_INT, FIELD_STRING
@@ -235,6 +235,10 @@ class Sketch(TerrainSketchAlgorithm):
             layout_crs)
         if layout_sink is None:
             raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_LAYOUT))
+        # The layout records its view (SPEC section 9), stored with it when it is committed.
+        view_record_store.attach(self, self.OUTPUT_LAYOUT, view_record_store.sketch_record(
+            dem_layer, band, z_factor, dem, valid, grid, layout_crs, params, result, rotated),
+            context, feedback)
         total = max(len(result.strokes), 1)
         for n, stroke in enumerate(result.strokes):
             attributes = [stroke.stroke_type, stroke.profile, stroke.first_cell,
