@@ -124,12 +124,9 @@ def _apply(matrix, col, row):
     return a + b * col + c * row, d + e * col + f * row
 
 
-def plan(dem_shape, geotransform, cell_width, cell_height, azimuth, cell_size=None):
-    """The rotated grid for a DEM of ``dem_shape`` (rows, cols) and its sampling of the DEM.
-
-    cell_width, cell_height: layout units between cell centres along a row and a column (as in
-    ``sketch.Grid``); geotransform: the DEM's (GDAL order); cell_size: the rotated grid's, default
-    the DEM's (geometric mean when not square)."""
+def frame(dem_shape, geotransform, cell_width, cell_height, azimuth, cell_size=None):
+    """Where the rotated grid lies, without its sampling (cheap): (azimuth normalised, shape
+    (rows, cols), cell size, geotransform, to_dem), exactly as ``plan`` has them."""
     n_rows, n_cols = (int(v) for v in dem_shape)
     sx, sy = float(cell_width), float(cell_height)
     if not (sx > 0 and sy > 0):
@@ -155,7 +152,18 @@ def plan(dem_shape, geotransform, cell_width, cell_height, azimuth, cell_size=No
     (a, b, c), (d, e, f) = to_dem
     rotated_gt = (g[0] + g[1] * a + g[2] * d, g[1] * b + g[2] * e, g[1] * c + g[2] * f,
                   g[3] + g[4] * a + g[5] * d, g[4] * b + g[5] * e, g[4] * c + g[5] * f)
+    return azimuth, (n_d, n_k), h, rotated_gt, to_dem
 
+
+def plan(dem_shape, geotransform, cell_width, cell_height, azimuth, cell_size=None):
+    """The rotated grid for a DEM of ``dem_shape`` (rows, cols) and its sampling of the DEM.
+
+    cell_width, cell_height: layout units between cell centres along a row and a column (as in
+    ``sketch.Grid``); geotransform: the DEM's (GDAL order); cell_size: the rotated grid's, default
+    the DEM's (geometric mean when not square)."""
+    n_rows, n_cols = (int(v) for v in dem_shape)
+    azimuth, (n_d, n_k), h, rotated_gt, to_dem = frame(dem_shape, geotransform, cell_width,
+                                                      cell_height, azimuth, cell_size)
     cols = np.arange(n_k, dtype=np.float64) + 0.5
     rows = np.arange(n_d, dtype=np.float64) + 0.5
     col_f, row_f = _apply(to_dem, cols[None, :], rows[:, None])

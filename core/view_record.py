@@ -72,8 +72,13 @@ def rotated_to_dem(rotation):
     """``to_dem`` of an azimuth view from its ``core.azimuth.Rotation``: the view grid is the
     rotated grid seen from its south, so profile d is rotated row n_d - 1 - d and the frame's
     v is the rotated grid's row coordinate n_d - v."""
-    (a, b, c), (d, e, f) = rotation.to_dem
-    n_d = float(rotation.shape[0])
+    return rotated_frame_to_dem(rotation.to_dem, rotation.shape)
+
+
+def rotated_frame_to_dem(rotated_to_dem_matrix, rotated_shape):
+    """``rotated_to_dem`` from the rotated grid's own to_dem and shape (``azimuth.frame``)."""
+    (a, b, c), (d, e, f) = rotated_to_dem_matrix
+    n_d = float(rotated_shape[0])
     return ((a + c * n_d, b, -c), (d + f * n_d, e, -f))
 
 
@@ -134,16 +139,15 @@ def sketch_record(grid, dem, valid, *, view, azimuth_deg, separation, z_min,
                   layout_crs, layout_crs_authid, algorithm="terrainsketch:sketch"):
     """The record of a sketch of ``grid`` (core.sketch.Grid of the DEM), as core.sketch or
     core.azimuth drew it: view 0..3 a side (azimuth_deg ignored), or azimuth_deg not None for
-    any other direction (the rotated grid is planned again, as ``azimuth.plan`` made it).
+    any other direction (where the rotated grid lies: ``azimuth.frame``, as ``plan`` has it).
     dem, valid: the raw band and its mask (for the digest)."""
     from . import azimuth  # here: azimuth imports sketch, which some callers import first
 
     if azimuth_deg is not None:
-        rot = azimuth.plan(grid.z.shape, grid.geotransform, grid.cell_width, grid.cell_height,
-                           azimuth_deg)
-        view_code, az = ANY_DIRECTION, rot.azimuth
-        to_dem, shape = rotated_to_dem(rot), rot.shape
-        along = across = rot.cell_size
+        az, shape, cell, _, rotated = azimuth.frame(
+            grid.z.shape, grid.geotransform, grid.cell_width, grid.cell_height, azimuth_deg)
+        view_code, to_dem = ANY_DIRECTION, rotated_frame_to_dem(rotated, shape)
+        along = across = cell
     else:
         view_code, az = int(view), SIDE_AZIMUTHS[int(view)]
         to_dem, shape = side_to_dem(view_code, grid.z.shape), side_shape(view_code, grid.z.shape)
