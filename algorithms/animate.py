@@ -43,7 +43,7 @@ from qgis.core import (
 
 from ..core import animation, azimuth, corecells, sketch, views
 from ..core.errors import Cancelled
-from . import any_direction, frames, style_variants, styles
+from . import any_direction, frames, style_variants, styles, view_record_store
 from . import common_parameters as common
 from .base import TerrainSketchAlgorithm, _is_null
 from .export_layout import NO_THREADING
@@ -81,8 +81,27 @@ PANORAMA_PARAMETERS = (
     ("FOCAL_LENGTH", "Focal length (layout units per radian, 0 = automatic)", 0.0, 0.0, None),
     ("SKYLINE", "Draw the skyline", True, None, None),
 )
+# Defaults that differ between the sketch and the panorama (readable panoramas extend every
+# type in full, at smaller shares, with depth cueing): empty here, the kind's own when run.
+KIND_DEFAULTS = tuple(
+    [name for key in corecells.TYPE_KEYS
+     for name in (common.tolerance_name(key), common.extend_left_name(key),
+                  common.extend_right_name(key))] + ["DEPTH_CUEING"])
 WALK_FIELD_OF_VIEW = 120.0  # looking along the path, not all round
 DEFAULT_EXAGGERATION = {TURNTABLE: 3.0, WALK: 1.5}  # the sketch's and the panorama's
+
+
+_SKETCH_DEFAULTS = {}
+
+
+def sketch_defaults():
+    """terrainsketch:sketch's defaults of KIND_DEFAULTS."""
+    if not _SKETCH_DEFAULTS:
+        model = Sketch()
+        model.initAlgorithm()
+        _SKETCH_DEFAULTS.update(
+            {name: model.parameterDefinition(name).defaultValue() for name in KIND_DEFAULTS})
+    return dict(_SKETCH_DEFAULTS)
 
 
 def _panorama_class():
@@ -241,7 +260,8 @@ class Animate(TerrainSketchAlgorithm):
 
     def _add_sketch_parameters(self):
         """The sketch's parameters, its own definitions under their ids, optional here (a
-        headless run may leave them at the sketch's defaults)."""
+        headless run may leave them at their defaults).  Those whose default differs between
+        the sketch and the panorama are empty by default: the kind's own default."""
         model = Sketch()
         model.initAlgorithm()
         for name in SKETCH_PARAMETERS:
@@ -251,7 +271,20 @@ class Animate(TerrainSketchAlgorithm):
                 definition.setDescription(self.tr(
                     "Vertical exaggeration (empty: 3 for a turntable, 1.5 for a walk)"))
                 definition.setDefaultValue(None)
+            elif name in KIND_DEFAULTS:
+                definition.setDescription(self.tr(
+                    "{0} (empty: the sketch's default for a turntable, the panorama's for a "
+                    "walk)").format(definition.description()))
+                definition.setDefaultValue(None)
             self.addParameter(definition)
+
+    def _with_sketch_defaults(self, parameters):
+        """``parameters`` with the sketch's defaults where a kind-dependent one is empty."""
+        filled = dict(parameters)
+        for name, value in sketch_defaults().items():
+            if _is_null(filled.get(name)) or filled.get(name) == "":
+                filled[name] = value
+        return filled
 
     def _add_panorama_parameters(self):
         panorama_class = _panorama_class()
@@ -464,6 +497,7 @@ class Animate(TerrainSketchAlgorithm):
     # ------------------------------------------------------------------ turntable
 
     def _turntable(self, parameters, context, feedback, dem_input, grid, azimuths):
+        parameters = self._with_sketch_defaults(parameters)
         params, cueing, renderer_for = self._sketch_params(parameters, context)
         d = dem_input
         z_reference = float(np.nanmin(grid.z))
@@ -741,18 +775,20 @@ class WalkPlan:
         alg, parameters = self.alg, self.parameters
         panorama = QgsApplication.processingRegistry().algorithmById(PANORAMA_ID)
         d = self.dem_input
+        walk_own = {name for name, *_ in PANORAMA_PARAMETERS}
         values = {}
         for definition in panorama.parameterDefinitions():
             name = definition.name()
             if name in (Animate.INPUT, Animate.BAND, Animate.METRIC, Animate.Z_FACTOR):
                 continue
+            mine = alg.parameterDefinition(name)
             if name == Animate.VERTICAL_EXAGGERATION:
                 values[name] = alg._vertical_exaggeration(parameters, self.context, WALK)
-            elif not _is_null(parameters.get(name)):
+            elif not _is_null(parameters.get(name)) and parameters.get(name) != "":
                 values[name] = parameters[name]
-            elif alg.parameterDefinition(name) is not None and \
-                    alg.parameterDefinition(name).defaultValue() is not None:
-                values[name] = alg.parameterDefinition(name).defaultValue()
+            elif name in walk_own and mine is not None and mine.defaultValue() is not None:
+                values[name] = mine.defaultValue()  # the walk's (FIELD_OF_VIEW 120)
+            # else: the panorama's own default
         values.update({
             "INPUT": d.layer, "BAND": d.band, "METRIC": d.metric, "Z_FACTOR": d.z_factor,
             "OBSERVER": QgsReferencedPointXY(QgsPointXY(*station.position), self.layout_crs),
@@ -835,11 +871,9 @@ def _panorama_renderer(layer):
 def _observer_in_layout(layer, fallback):
     """The observer (x_P, y_P) in the panorama layout's coordinates: from the view record the
     layout carries (SPEC section 9) when there is one, else the station itself."""
-    import json
-
-    text = layer.customProperty("TERRAIN_SKETCH_VIEW") if layer is not None else None
     try:
-        observer = json.loads(text)["observer"] if text else None
+        record = view_record_store.read(layer) if layer is not None else None
+        observer = record["observer"]
         return (float(observer["layout_x"]), float(observer["layout_y"]))
-    except (TypeError, ValueError, KeyError):
+    except Exception:  # noqa: BLE001 -- no record, or not a panorama's: the station
         return tuple(fallback)

@@ -464,7 +464,7 @@ def _stub_panorama_class():
             self.addParameter(QgsProcessingParameterPoint("OBSERVER", "Observer"))
             for name, default in (("Z_FACTOR", 1.0), ("AZIMUTH", 0.0), ("FIELD_OF_VIEW", 360.0),
                                   ("VERTICAL_EXAGGERATION", 1.5), ("OBSERVER_HEIGHT", 1.7),
-                                  ("TOL_POS_PARALLEL", 2.5)):
+                                  ("TOL_POS_PARALLEL", 7.0)):  # unlike the sketch's
                 self.addParameter(QgsProcessingParameterNumber(
                     name, name, QgsProcessingParameterNumber.Type.Double, default))
             for name in ("OUTPUT_STROKES", "OUTPUT_LAYOUT"):
@@ -567,6 +567,8 @@ def test_walk_leaves_out_observers_off_the_dem(animate, dem, tmp_path, stub_pano
     assert any("3 of the 6 observers" in w for w in log.warnings), log.warnings
     assert [f["distance"] for f in index(result["OUTPUT_FOLDER"])["frames"]] == \
         pytest.approx([0, 200, 400])
+    # A tolerance left empty is the panorama's own default, not the sketch's.
+    assert {c["TOL_POS_PARALLEL"] for c in stub_panorama.calls} == {7.0}
 
 
 # ---------------------------------------------------------------------------- real DEMs
