@@ -25,6 +25,7 @@ from qgis.core import (
     QgsProcessing,
     QgsProcessingException,
     QgsProcessingFeatureSource,
+    QgsProcessingFeedback,
     QgsProcessingMultiStepFeedback,
     QgsProcessingOutputNumber,
     QgsProcessingParameterBoolean,
@@ -799,9 +800,10 @@ class WalkPlan:
     def _panorama(self, station, heading, feedback):
         import processing
 
+        child = _ChildFeedback(feedback)
         try:
             result = processing.run(PANORAMA_ID, self.panorama_parameters(station, heading),
-                                    context=self.context, feedback=feedback,
+                                    context=self.context, feedback=child,
                                     is_child_algorithm=True)
         except QgsProcessingException as error:
             if feedback.isCanceled():
@@ -809,6 +811,8 @@ class WalkPlan:
             raise QgsProcessingException(self.alg.tr(
                 "The panorama {0:g} m along PATH failed: {1}").format(
                     station.distance * self.metres, error)) from None
+        finally:
+            child.detach()
         layer = QgsProcessingUtils.mapLayerFromString(result["OUTPUT_LAYOUT"], self.context)
         strokes = QgsProcessingUtils.mapLayerFromString(result["OUTPUT_STROKES"], self.context)
         if strokes is not None:  # not needed: free it now
@@ -858,6 +862,41 @@ class WalkPlan:
                 if layer is not None and store.mapLayer(layer.id()) is not None:
                     store.removeMapLayer(layer.id())
         return {"kind": "walk", "frames": entries}
+
+
+class _ChildFeedback(QgsProcessingFeedback):
+    """A child run's progress, cancel, warnings and errors, without its log (the walk writes
+    one line a frame; a panorama's own log is some twenty)."""
+
+    def __init__(self, parent):
+        super().__init__()
+        self._parent = parent
+        self.progressChanged.connect(parent.setProgress)
+        parent.canceled.connect(self.cancel)
+        if parent.isCanceled():
+            self.cancel()
+
+    def detach(self):
+        self.progressChanged.disconnect(self._parent.setProgress)
+        self._parent.canceled.disconnect(self.cancel)
+
+    def pushInfo(self, info):  # noqa: N802 (QGIS's name)
+        pass
+
+    def pushCommandInfo(self, info):  # noqa: N802
+        pass
+
+    def pushDebugInfo(self, info):  # noqa: N802
+        pass
+
+    def pushConsoleInfo(self, info):  # noqa: N802
+        pass
+
+    def pushWarning(self, warning):  # noqa: N802
+        self._parent.pushWarning(warning)
+
+    def reportError(self, error, fatalError=False):  # noqa: N802, N803
+        self._parent.reportError(error, fatalError)
 
 
 def _panorama_renderer(layer):

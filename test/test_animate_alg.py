@@ -502,17 +502,32 @@ def _stub_panorama_class():
 
 
 @pytest.fixture()
-def stub_panorama(terrain_sketch_provider):
-    from qgis.core import QgsApplication
+def stub_panorama(terrain_sketch_provider, monkeypatch):
+    """The stand-in as terrainsketch:panorama, in place of the real one if that is installed
+    (the provider's algorithms reloaded with the stand-in swapped in, and back afterwards)."""
+    from qgis.core import QgsApplication, QgsProcessingProvider
 
-    if QgsApplication.processingRegistry().algorithmById("terrainsketch:panorama") is not None:
-        pytest.skip("the real panorama algorithm is installed")
     stub = _stub_panorama_class()
     stub.calls.clear()
-    assert terrain_sketch_provider.addAlgorithm(stub())
+    provider_class = type(terrain_sketch_provider)
+
+    def add_algorithm(self, algorithm, *args):
+        if algorithm.name() == "panorama":
+            algorithm = stub()
+        return QgsProcessingProvider.addAlgorithm(self, algorithm, *args)
+
+    monkeypatch.setattr(provider_class, "addAlgorithm", add_algorithm, raising=False)
+    terrain_sketch_provider.refreshAlgorithms()
+    if QgsApplication.processingRegistry().algorithmById("terrainsketch:panorama") is None:
+        assert QgsProcessingProvider.addAlgorithm(terrain_sketch_provider, stub())
+    assert QgsApplication.processingRegistry().algorithmById(
+        "terrainsketch:panorama").displayName() == "stub panorama"
     yield stub
+    monkeypatch.undo()
     terrain_sketch_provider.refreshAlgorithms()  # the provider's own algorithms again
-    assert QgsApplication.processingRegistry().algorithmById("terrainsketch:panorama") is None
+    assert QgsApplication.processingRegistry().algorithmById(
+        "terrainsketch:panorama") is None or QgsApplication.processingRegistry().algorithmById(
+        "terrainsketch:panorama").displayName() != "stub panorama"
 
 
 def test_walk_frames_one_per_observer_in_order(animate, dem, tmp_path, stub_panorama):
@@ -601,3 +616,50 @@ def test_turntable_on_real_dems(animate, shared_data, tmp_path, name, z_factor, 
         assert np.array_equal(rgba(folder / frames[i]["file"]), rgba(truth)), (name, i)
     with Image.open(result["OUTPUT_GIF"]) as gif:
         assert gif.n_frames == 3
+
+
+# ---------------------------------------------------------------------------- walk (real)
+
+
+@pytest.fixture()
+def panorama_installed(terrain_sketch_provider):
+    from qgis.core import QgsApplication
+
+    if QgsApplication.processingRegistry().algorithmById("terrainsketch:panorama") is None:
+        pytest.skip("the panorama algorithm is not installed (branch panorama)")
+
+
+def test_walk_on_a_real_dem_frame_by_frame(animate, shared_data, tmp_path, panorama_installed):
+    """Mount St Helens (10 m), walked north through the crater: one frame per kilometre, each
+    exactly the panorama from its observer looking along the path, exported with the frame's
+    extent."""
+    import processing
+
+    dem = shared_data / "real" / "msh_2_nad83.tif"
+    path = line_layer(tmp_path, "path", [(562700.0, 5115500.0), (562700.0, 5118900.0)], 26910)
+    walk = dict(KIND=1, PATH=path, SPACING=1000.0, ANGULAR_STEP=0.2, FIELD_OF_VIEW=90.0)
+    result = animate(dem, tmp_path, **walk)
+    folder = Path(result["OUTPUT_FOLDER"])
+    frames = index(folder)["frames"]
+    assert result["FRAME_COUNT"] == len(frames) == 4
+    assert frame_files(folder) == [f["file"] for f in frames]
+    assert [f["distance"] for f in frames] == pytest.approx([0, 1000, 2000, 3000])
+    assert len({grey(folder / f["file"]).shape for f in frames}) == 1
+    for i in (0, 2, 3):
+        f = frames[i]
+        layout = str(tmp_path / f"pano{i}_layout.gpkg")
+        processing.run("terrainsketch:panorama", {
+            "INPUT": str(dem), "BAND": 1, "METRIC": 0, "Z_FACTOR": 1.0,
+            "OBSERVER": "{0!r},{1!r} [EPSG:26910]".format(*f["observer"]),
+            "AZIMUTH": f["azimuth"], "FIELD_OF_VIEW": 90.0, "ANGULAR_STEP": 0.2,
+            "OUTPUT_STROKES": str(tmp_path / f"pano{i}_strokes.gpkg"), "OUTPUT_LAYOUT": layout})
+        png = tmp_path / f"pano{i}.png"
+        xmin, ymin, xmax, ymax = f["extent"]
+        processing.run("terrainsketch:exportlayout", dict(
+            PAGE, LAYOUT=layout, OUTPUT_PNG=str(png),
+            EXTENT="{0!r},{1!r},{2!r},{3!r}".format(xmin, xmax, ymin, ymax)))
+        assert np.array_equal(rgba(folder / f["file"]), rgba(png)), i
+    from PIL import Image
+
+    with Image.open(result["OUTPUT_GIF"]) as gif:
+        assert gif.n_frames == 4
