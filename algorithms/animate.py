@@ -269,7 +269,8 @@ class Animate(TerrainSketchAlgorithm):
         model.initAlgorithm()
         for name in SKETCH_PARAMETERS:
             definition = model.parameterDefinition(name).clone()
-            definition.setFlags(definition.flags() | OPTIONAL)
+            # Advanced: the dialog leads with the animation; the defaults make good frames.
+            definition.setFlags(definition.flags() | OPTIONAL | ADVANCED)
             if name == self.VERTICAL_EXAGGERATION:
                 definition.setDescription(self.tr(
                     "Vertical exaggeration (empty: 3 for a turntable, 1.5 for a walk)"))
