@@ -51,6 +51,7 @@ class TerrainSketchProvider(QgsProcessingProvider):
         return ICON_PATH
 
     def loadAlgorithms(self):  # noqa: N802 (QGIS's name)
+        self.addAlgorithm(Animate())  # first: other branches append their algorithms below
         self.addAlgorithm(RateCells())
         self.addAlgorithm(Sketch())
         self.addAlgorithm(Profiles())
@@ -58,4 +59,3 @@ class TerrainSketchProvider(QgsProcessingProvider):
         self.addAlgorithm(ToleranceGuide())
         self.addAlgorithm(CompareMethods())
         self.addAlgorithm(ExportLayout())
-        self.addAlgorithm(Animate())
