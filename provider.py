@@ -5,6 +5,7 @@ from qgis.core import QgsProcessingProvider
 from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QIcon
 
+from .algorithms.animate import Animate
 from .algorithms.compare_methods import CompareMethods
 from .algorithms.core_cells import CoreCells
 from .algorithms.export_layout import ExportLayout
@@ -50,6 +51,7 @@ class TerrainSketchProvider(QgsProcessingProvider):
         return ICON_PATH
 
     def loadAlgorithms(self):  # noqa: N802 (QGIS's name)
+        self.addAlgorithm(Animate())  # first: other branches append their algorithms below
         self.addAlgorithm(RateCells())
         self.addAlgorithm(Sketch())
         self.addAlgorithm(Profiles())
