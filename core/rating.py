@@ -29,6 +29,8 @@ Areas are computed on cell indices and raw elevations and scaled afterwards (are
 ties stay exact on integer DEMs.
 """
 import os
+import threading
+from concurrent.futures import ThreadPoolExecutor, wait
 
 import numpy as np
 
@@ -47,6 +49,18 @@ KERNELS = ("numpy", "numba")
 # overflow to the infinity (or NaN) the kernels reserve for "not a candidate".
 LARGEST_RATABLE = 1e100
 KERNEL_VARIABLE = "TERRAIN_SKETCH_KERNEL"
+THREADS_VARIABLE = "TERRAIN_SKETCH_THREADS"
+# The NumPy kernel splits a chunk between threads only when each gets at least this many
+# profiles: below, the per-step overhead of a thread outweighs what it shares.
+MIN_PROFILES_PER_THREAD = 64
+
+
+def available_cores():
+    """Cores this process may run on (its CPU affinity), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
 
 
 def numba_available():
@@ -71,7 +85,7 @@ def choose_kernel(kernel=None):
 
 
 def rate_profiles(z, valid=None, metric=AREA, spacing=1.0, z_factor=1.0, progress=None,
-                  chunk_cells=None, kernel=None):
+                  chunk_cells=None, kernel=None, threads=None):
     """Rate every cell of each row of ``z`` (shape (P, n)).
 
     valid: bool mask of the same shape (None: all finite cells); invalid cells split a row
@@ -79,16 +93,18 @@ def rate_profiles(z, valid=None, metric=AREA, spacing=1.0, z_factor=1.0, progres
     per row.  Returns float64 ratings of the same shape, NaN where invalid, 0 at profile ends.
     progress(fraction) is called now and then; returning False raises errors.Cancelled.
     kernel: "numpy", "numba" or None (see choose_kernel); both give identical ratings.
+    threads: how many threads rate profiles at once (None: available_cores()); the ratings
+    are the same bit for bit whatever the number.
     """
     z, valid, spacing = _prepare(z, valid, spacing, metric, z_factor)
     out = np.full(z.shape, np.nan)
     _rate_in_chunks([(z, valid, spacing, out)], metric, float(z_factor), progress, chunk_cells,
-                    choose_kernel(kernel))
+                    choose_kernel(kernel), _threads(threads))
     return out
 
 
 def rate_dem(dem, valid=None, metric=AREA, row_spacing=1.0, col_spacing=1.0, z_factor=1.0,
-             progress=None, chunk_cells=None, kernel=None):
+             progress=None, chunk_cells=None, kernel=None, threads=None):
     """Row and column ratings of a DEM (rows west to east, columns north to south).
 
     row_spacing: scalar or one value per row (geographic DEMs); col_spacing: scalar.
@@ -103,8 +119,29 @@ def rate_dem(dem, valid=None, metric=AREA, row_spacing=1.0, col_spacing=1.0, z_f
     col_rating_t = np.full(dem.shape[::-1], np.nan)
     jobs = [(dem, valid, row_spacing, row_rating),
             (dem.T, valid.T, np.full(dem.shape[1], float(col_spacing)), col_rating_t)]
-    _rate_in_chunks(jobs, metric, float(z_factor), progress, chunk_cells, choose_kernel(kernel))
+    _rate_in_chunks(jobs, metric, float(z_factor), progress, chunk_cells, choose_kernel(kernel),
+                    _threads(threads))
     return row_rating, col_rating_t.T
+
+
+def threads_that_run(kernel, threads):
+    """How many threads ``threads`` asked of ``kernel`` gives: no more than the cores this
+    process may use, nor (numba) than numba's thread pool."""
+    running = max(1, min(int(threads), available_cores()))
+    if kernel == "numba":
+        import numba
+
+        running = min(running, numba.config.NUMBA_NUM_THREADS)
+    return running
+
+
+def _threads(threads):
+    if threads is None:
+        return available_cores()
+    threads = int(threads)
+    if threads < 1:
+        raise ValueError(f"threads must be at least 1, not {threads}")
+    return threads
 
 
 def _prepare(z, valid, spacing, metric, z_factor):
@@ -138,12 +175,13 @@ def _check_spacing(spacing):
         raise ValueError(f"spacing beyond {LARGEST_RATABLE:g} m cannot be rated")
 
 
-def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells, kernel):
+def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells, kernel, threads=1):
     """Rate the rows of each job (z, valid, spacing, out), a chunk of rows at a time.
 
     Rows of all jobs (a DEM's rows and its columns) share chunks, padded with invalid cells
     to the longest, so the lockstep kernel takes max(n) steps instead of n_rows + n_cols.
     """
+    rate_rows = None
     if kernel == "numba":
         from .rating_numba import rate_rows
     if chunk_cells is None:
@@ -178,23 +216,29 @@ def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells, kernel):
                 raise Cancelled()
 
         report(0.0)
-        zc = np.zeros((n_rows, width))
-        vc = np.zeros((n_rows, width), dtype=bool)
-        sc = np.empty(n_rows)
-        row = 0
-        for j, start, stop in pieces:
-            z, valid, spacing, _ = jobs[j]
-            n = z.shape[1]
-            zc[row:row + stop - start, :n] = z[start:stop]
-            vc[row:row + stop - start, :n] = valid[start:stop]
-            sc[row:row + stop - start] = spacing[start:stop]
-            row += stop - start
-        if kernel == "numba":
-            rated = rate_rows(zc, vc, sc, z_factor, metric)
-        elif metric == DOUGLAS_PEUCKER:
-            rated = _douglas_peucker(zc, vc, sc, z_factor, report)
+        j, start, stop = pieces[0]
+        z, valid, spacing, _ = jobs[j]
+        if len(pieces) == 1 and z.shape[1] == width and z.flags.c_contiguous \
+                and valid.flags.c_contiguous:
+            # One job's rows as they are: no padded copy needed.
+            zc, vc = z[start:stop], valid[start:stop]
+            sc = np.ascontiguousarray(spacing[start:stop])
         else:
-            rated = _visvalingam(zc, vc, sc, z_factor, metric == DISTANCE, report)
+            zc = np.zeros((n_rows, width))
+            vc = np.zeros((n_rows, width), dtype=bool)
+            sc = np.empty(n_rows)
+            row = 0
+            for j, start, stop in pieces:
+                z, valid, spacing, _ = jobs[j]
+                n = z.shape[1]
+                zc[row:row + stop - start, :n] = z[start:stop]
+                vc[row:row + stop - start, :n] = valid[start:stop]
+                sc[row:row + stop - start] = spacing[start:stop]
+                row += stop - start
+        if kernel == "numba":
+            rated = _numba_rows(rate_rows, zc, vc, sc, z_factor, metric, threads)
+        else:
+            rated = _numpy_rows(zc, vc, sc, z_factor, metric, report, threads)
         row = 0
         for j, start, stop in pieces:
             out = jobs[j][3]
@@ -203,6 +247,61 @@ def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells, kernel):
         done += size
     if progress is not None and progress(1.0) is False:
         raise Cancelled()
+
+
+def _numba_rows(rate_rows, z, valid, spacing, z_factor, metric, threads):
+    """The compiled kernel on ``threads`` threads (its prange over the profiles; it releases
+    the GIL, so other Python threads run meanwhile)."""
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    try:
+        return rate_rows(z, valid, spacing, z_factor, metric)
+    finally:
+        numba.set_num_threads(before)
+
+
+def _numpy_rows(z, valid, spacing, z_factor, metric, report, threads):
+    """The NumPy kernel on the rows of one chunk, split between ``threads`` threads.
+
+    Each thread advances its own share of the profiles in lockstep; NumPy releases the GIL
+    inside its loops, so the shares run at once.  Profiles do not depend on each other, so the
+    ratings are those of one thread, bit for bit.  report(fraction) is called from this
+    thread only; when it raises (a cancel) the workers stop at their next step."""
+    def rate(rows, progress):
+        if metric == DOUGLAS_PEUCKER:
+            return _douglas_peucker(z[rows], valid[rows], spacing[rows], z_factor, progress)
+        return _visvalingam(z[rows], valid[rows], spacing[rows], z_factor, metric == DISTANCE,
+                            progress)
+
+    n_rows = z.shape[0]
+    parts = max(1, min(threads, n_rows // MIN_PROFILES_PER_THREAD))
+    if parts == 1:
+        return rate(slice(None), report)
+    bounds = np.linspace(0, n_rows, parts + 1).round().astype(int)
+    fractions = [0.0] * parts
+    stop = threading.Event()
+
+    def work(i):
+        def progress(fraction):
+            fractions[i] = fraction
+            if stop.is_set():
+                raise Cancelled()
+        return rate(slice(bounds[i], bounds[i + 1]), progress)
+
+    with ThreadPoolExecutor(parts, thread_name_prefix="terrain-sketch-rating") as pool:
+        futures = [pool.submit(work, i) for i in range(parts)]
+        try:
+            pending = futures
+            while pending:
+                _, pending = wait(futures, timeout=0.05)
+                report(sum(fractions) / parts)
+        except BaseException:
+            stop.set()
+            wait(futures)
+            raise
+        return np.concatenate([future.result() for future in futures])
 
 
 def _signed_area(z, a, b, c):

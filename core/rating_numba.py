@@ -200,7 +200,7 @@ def _dp_run(z, lo, hi, dx, zf, out):
             top += 1
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, nogil=True)
 def rate_rows(z, valid, spacing, z_factor, metric):
     """Ratings of every row of z (NaN where not valid), as rating.rate_profiles gives them."""
     n_rows, n = z.shape

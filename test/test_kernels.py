@@ -129,3 +129,69 @@ def test_zeros_are_rated_plus_zero_by_both_kernels():
             a, b = both(np.array(z), metric=metric)
             assert_bits_equal(a, b)
             assert not np.signbit(a[a == 0]).any()
+
+
+@pytest.mark.parametrize("kernel", ["numpy", "numba"])
+@pytest.mark.parametrize("metric", rating.METRICS)
+def test_threads_give_the_same_bits(kernel, metric, monkeypatch):
+    """Rows, columns and chunks rated on several threads: each profile is rated on its own,
+    so the ratings are the same bit for bit whatever the number of threads (the NumPy kernel
+    splits a chunk between threads from MIN_PROFILES_PER_THREAD profiles each, made small
+    here so that chunks of 115 profiles are split too)."""
+    monkeypatch.setattr(rating, "MIN_PROFILES_PER_THREAD", 16)
+    rng = np.random.default_rng(2000 + metric)
+    z = np.cumsum(rng.integers(-2, 3, (260, 210)), axis=1).astype(float)
+    z[rng.random(z.shape) < 0.02] = np.nan
+    spacing = rng.uniform(20.0, 35.0, z.shape[0])
+    one = rating.rate_dem(z, metric=metric, row_spacing=spacing, col_spacing=30.0,
+                          kernel=kernel, threads=1)
+    for threads, chunk_cells in ((2, None), (3, None), (3, 30_000)):
+        many = rating.rate_dem(z, metric=metric, row_spacing=spacing, col_spacing=30.0,
+                               kernel=kernel, threads=threads, chunk_cells=chunk_cells)
+        for a, b in zip(one, many):
+            assert_bits_equal(a, b)
+
+
+def test_numpy_threads_are_used_and_cancelled(monkeypatch):
+    """The NumPy kernel really runs a chunk on several threads, and a cancel from the
+    progress callback (called in the caller's thread only) stops them all."""
+    import threading
+
+    seen = set()
+    real = rating._visvalingam
+
+    def spying(*args, **kwargs):
+        seen.add(threading.get_ident())
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(rating, "_visvalingam", spying)
+    z = np.random.default_rng(4).random((400, 300))
+    callers = set()
+
+    def progress(fraction):
+        callers.add(threading.get_ident())
+        return True
+
+    rating.rate_dem(z, progress=progress, kernel="numpy", threads=2)
+    assert len(seen) == 2 and threading.get_ident() not in seen
+    assert callers == {threading.get_ident()}
+    before = threading.active_count()
+    calls = []
+
+    def cancel(fraction):
+        calls.append(fraction)
+        return len(calls) < 3
+
+    with pytest.raises(rating.Cancelled):
+        rating.rate_dem(z, progress=cancel, kernel="numpy", threads=2)
+    assert threading.active_count() == before  # the workers have ended
+
+
+def test_threads_that_run_are_capped():
+    cores = rating.available_cores()
+    assert rating.threads_that_run("numpy", 1) == 1
+    assert rating.threads_that_run("numpy", 10 * cores) == cores
+    assert rating.threads_that_run("numba", 10 * cores) == min(cores,
+                                                               numba.config.NUMBA_NUM_THREADS)
+    with pytest.raises(ValueError, match="at least 1"):
+        rating.rate_dem(np.zeros((3, 3)), threads=0)
