@@ -272,6 +272,7 @@ def rate(dem_input, metric, feedback, progress_range=(0.0, 100.0)):
     """Row and column ratings of the DEM with ``metric``; progress within ``progress_range``."""
     low, high = progress_range
     kernel = rating_input.rating_kernel(feedback)
+    threads = rating_input.rating_threads(kernel, feedback)
 
     def progress(fraction):
         feedback.setProgress(low + (high - low) * fraction)
@@ -280,7 +281,7 @@ def rate(dem_input, metric, feedback, progress_range=(0.0, 100.0)):
     try:
         return rating.rate_dem(dem_input.dem, dem_input.valid, metric, dem_input.row_spacing,
                                dem_input.col_spacing, dem_input.z_factor, progress,
-                               kernel=kernel)
+                               kernel=kernel, threads=threads)
     except Cancelled:
         raise QgsProcessingException(tr("Cancelled: nothing was written.")) from None
 

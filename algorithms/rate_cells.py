@@ -7,6 +7,8 @@ column rating (profiles north to south); NaN (the bands' nodata value) where the
 import contextlib
 import math
 import os
+import queue
+import threading
 import traceback
 
 import numpy as np
@@ -135,12 +137,16 @@ class RateCells(TerrainSketchAlgorithm):
         feedback.pushInfo(self.tr("Metric: {0}; z factor {1:g}.")
                           .format(METRIC_KEYS[metric], z_factor))
         kernel = rating_input.rating_kernel(feedback)
+        threads = rating_input.rating_threads(kernel, feedback)
 
         driver, temporary = self._create_target(destination)
+        writer = None
         try:
             dataset = self._create(driver, temporary, layer, info, metric, z_factor, band)
+            # GDAL encodes and writes one strip while the next is read and rated.
+            writer = _StripWriter(self._write_strip, dataset)
             summary = self._rate_rows(layer, band, dataset, row_spacing, metric, z_factor,
-                                      kernel, feedback)
+                                      kernel, threads, writer, feedback)
             if summary.n_valid == 0:
                 raise dem_reading.no_valid_elevations(band, layer)
             feedback.pushInfo(self.tr("{0} of {1} cells hold elevations.")
@@ -149,7 +155,8 @@ class RateCells(TerrainSketchAlgorithm):
             units_and_spacing.warn_about_relief(info, summary.relief(), z_factor, row_spacing,
                                            col_spacing, feedback)
             self._rate_columns(layer, band, dataset, col_spacing, metric, z_factor, kernel,
-                               feedback)
+                               threads, writer, feedback)
+            writer.finish()
             self._flush(dataset, destination, temporary)
             dataset = None
             if feedback.isCanceled():
@@ -160,6 +167,8 @@ class RateCells(TerrainSketchAlgorithm):
             # Close the raster before deleting it: the finished frames in the traceback still
             # hold it (and its bands).  A close that fails (a full disk) must not raise from
             # the destructor under gdal.UseExceptions() (QGIS >= 3.34).
+            if writer is not None:
+                writer.abandon()  # before the dataset closes: the writer may be using it
             with _gdal_exceptions_off():
                 dataset = None
                 traceback.clear_frames(error.__traceback__)
@@ -178,7 +187,8 @@ class RateCells(TerrainSketchAlgorithm):
     # one profile do not depend on any other profile, so the result is the same as rating the
     # whole DEM at once.
 
-    def _rate_rows(self, layer, band, dataset, row_spacing, metric, z_factor, kernel, feedback):
+    def _rate_rows(self, layer, band, dataset, row_spacing, metric, z_factor, kernel, threads,
+                   writer, feedback):
         """Rate the rows into band 1, 0-50 % of the progress; a dem_reading.ValueSummary of
         the DEM, gathered on the way (for the warnings about its values)."""
         height, width = dataset.RasterYSize, dataset.RasterXSize
@@ -192,14 +202,14 @@ class RateCells(TerrainSketchAlgorithm):
             summary.add(dem, valid)
             rated = rating.rate_profiles(
                 dem, valid, metric, spacing=row_spacing[r0:r0 + n], z_factor=z_factor,
-                progress=_progress(feedback, 0.0, r0, n, height), kernel=kernel)
-            del dem
-            rated[~valid] = np.nan
-            self._write_strip(out_band, rated, 0, r0, dataset)
+                progress=_progress(feedback, 0.0, r0, n, height), kernel=kernel,
+                threads=threads)
+            del dem, valid  # rate_profiles gives NaN where the DEM has none
+            writer.write(out_band, rated, 0, r0)
         return summary
 
     def _rate_columns(self, layer, band, dataset, col_spacing, metric, z_factor, kernel,
-                      feedback):
+                      threads, writer, feedback):
         """Rate the columns into band 2, 50-100 % of the progress."""
         height, width = dataset.RasterYSize, dataset.RasterXSize
         out_band = dataset.GetRasterBand(2)
@@ -209,11 +219,10 @@ class RateCells(TerrainSketchAlgorithm):
             dem, valid = dem_reading.read_band(layer, band, window=(0, c0, height, n))
             rated = rating.rate_profiles(
                 dem.T, valid.T, metric, spacing=col_spacing, z_factor=z_factor,
-                progress=_progress(feedback, 0.5, c0, n, width), kernel=kernel)
-            del dem
-            rated = np.ascontiguousarray(rated.T)
-            rated[~valid] = np.nan
-            self._write_strip(out_band, rated, c0, 0, dataset)
+                progress=_progress(feedback, 0.5, c0, n, width), kernel=kernel,
+                threads=threads)
+            del dem, valid
+            writer.write(out_band, np.ascontiguousarray(rated.T), c0, 0)
 
     def _write_strip(self, out_band, values, xoff, yoff, dataset):
         # With gdal.UseExceptions() (QGIS >= 3.34) GDAL raises; the reason is kept as text.
@@ -266,9 +275,9 @@ class RateCells(TerrainSketchAlgorithm):
             tile = _tile_size(info.width, info.height)
             # One band per tile (not GDAL's default pixel interleaving), so that a tile of row
             # ratings is final when the row pass writes it.
-            options = ["COMPRESS=DEFLATE", "PREDICTOR=3", "TILED=YES", "INTERLEAVE=BAND",
-                       "BLOCKXSIZE={0}".format(tile), "BLOCKYSIZE={0}".format(tile),
-                       "BIGTIFF=IF_SAFER"]
+            options = _compression(driver) + [
+                "TILED=YES", "INTERLEAVE=BAND", "BLOCKXSIZE={0}".format(tile),
+                "BLOCKYSIZE={0}".format(tile), "BIGTIFF=IF_SAFER"]
         reason = None
         try:
             dataset = driver.Create(temporary, info.width, info.height, 2, gdal.GDT_Float64,
@@ -297,6 +306,70 @@ class RateCells(TerrainSketchAlgorithm):
         return dataset
 
 
+class _StripWriter:
+    """Writes strips in a thread of its own: GDAL encodes and writes a strip (releasing the
+    GIL) while the main thread reads and rates the next.
+
+    write(band, values, xoff, yoff) queues a strip (waiting while one is still queued, so
+    at most two strips of ratings are in memory); finish() waits for the last and raises the
+    writer's error, if any; abandon() stops it without raising.  A failed write stops the
+    writing; the error is raised in the main thread at the next write() or at finish()."""
+
+    def __init__(self, write_strip, dataset):
+        self._write_strip = write_strip
+        self._dataset = dataset
+        self._queue = queue.Queue(maxsize=1)
+        self._error = None
+        self._thread = threading.Thread(target=self._run, name="terrain-sketch-writer",
+                                        daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if self._error is None:
+                try:
+                    self._write_strip(*item, self._dataset)
+                except BaseException as error:  # noqa: BLE001 -- raised in the main thread
+                    self._error = error
+
+    def write(self, band, values, xoff, yoff):
+        self._raise()
+        self._queue.put((band, values, xoff, yoff))
+
+    def finish(self):
+        self._stop()
+        self._raise()
+
+    def abandon(self):
+        self._error = self._error or Cancelled()  # skip what is still queued
+        self._stop()
+        # Hold no GDAL object any more, so that the dataset closes when the caller lets go.
+        self._write_strip = self._dataset = self._error = None
+
+    def _stop(self):
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+
+    def _raise(self):
+        if self._error is not None:
+            error, self._error = self._error, Cancelled()
+            raise error
+
+
+def _compression(driver):
+    """GeoTIFF creation options of the ratings' encoding, chosen by measurement
+    (docs/encoding.md): ZSTD at level 1 without a predictor wrote 2 x 1000 x 1000 Float64
+    ratings 4 times as fast as DEFLATE with the floating-point predictor, and smaller; a GDAL
+    built without ZSTD gets DEFLATE at level 1 with that predictor (the faster DEFLATE)."""
+    if "ZSTD" in (driver.GetMetadataItem(gdal.DMD_CREATIONOPTIONLIST) or ""):
+        return ["COMPRESS=ZSTD", "ZSTD_LEVEL=1"]
+    return ["COMPRESS=DEFLATE", "PREDICTOR=3", "ZLEVEL=1"]
+
+
 def _tile_size(width, height):
     """The largest GeoTIFF tile side (256 down to 16) whose strips stay within STRIP_CELLS."""
     for tile in (256, 128, 64, 32):
@@ -310,7 +383,9 @@ def _strips(length, across, block):
     cells (or one profile), and a whole number of ``block`` profiles when that fits, so that
     every block of the output is written once."""
     per_strip = max(1, STRIP_CELLS // max(across, 1))
-    if per_strip >= block:
+    if per_strip >= length:
+        per_strip = length  # one strip: the whole grid fits
+    elif per_strip >= block:
         per_strip -= per_strip % block
     for first in range(0, length, per_strip):
         yield first, min(per_strip, length - first)

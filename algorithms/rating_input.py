@@ -5,7 +5,7 @@ logged.
 import os
 
 import numpy as np
-from qgis.core import QgsProcessingException
+from qgis.core import QgsApplication, QgsProcessingException, QgsSettings
 from qgis.PyQt.QtCore import QCoreApplication
 
 from .dem_reading import read_band
@@ -13,6 +13,10 @@ from .gdal_access import open_gdal, source_path
 
 # Names of the METRIC codes, in SPEC order (the core uses the same numbers).
 METRIC_KEYS = ("effective_area", "perpendicular_distance", "douglas_peucker")
+
+# Where QGIS's Processing keeps its "Max Threads" setting (Settings > Options > Processing >
+# General), as processing/core/ProcessingConfig.py reads it.
+PROCESSING_MAX_THREADS = "Processing/Configuration/MAX_THREADS"
 
 
 def tr(string):
@@ -79,3 +83,42 @@ def rating_kernel(feedback):
     feedback.pushInfo(tr("Rating kernel: {0} ({1}={2}).").format(
         kernel, rating.KERNEL_VARIABLE, asked))
     return kernel
+
+
+def _positive_int(value):
+    try:
+        number = int(str(value).strip())
+    except (TypeError, ValueError):
+        return None
+    return number if number > 0 else None
+
+
+def rating_threads(kernel, feedback):
+    """How many threads rate profiles at once, logged with where the number came from.
+
+    $TERRAIN_SKETCH_THREADS if set; else QGIS's Processing setting "Max Threads"; else the
+    default QGIS gives that setting, its global thread limit (QgsApplication.maxThreads(),
+    Settings > Options > Rendering), unless that is "all"; else every core.  Never more than
+    the cores this process may use (nor, for numba, than its thread pool)."""
+    from ..core import rating
+
+    asked = os.environ.get(rating.THREADS_VARIABLE)
+    if asked:
+        threads = _positive_int(asked)
+        if threads is None:
+            raise QgsProcessingException(tr(
+                "{0} must be a whole number of threads, at least 1, not '{1}'.").format(
+                    rating.THREADS_VARIABLE, asked))
+        source = "{0}={1}".format(rating.THREADS_VARIABLE, asked)
+    else:
+        threads = _positive_int(QgsSettings().value(PROCESSING_MAX_THREADS, None))
+        source = tr("QGIS Processing setting Max Threads")
+        if threads is None:
+            threads = _positive_int(QgsApplication.maxThreads())
+            source = tr("QGIS's thread limit")
+        if threads is None:
+            threads, source = rating.available_cores(), tr("every core")
+    running = rating.threads_that_run(kernel, threads)
+    feedback.pushInfo(tr("Rating on {0} thread(s) of {1} core(s) ({2} asks for {3}).").format(
+        running, rating.available_cores(), source, threads))
+    return running

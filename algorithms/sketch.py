@@ -188,6 +188,7 @@ class Sketch(TerrainSketchAlgorithm):
                                                               metric, feedback, z_factor)
         else:
             kernel = rating_input.rating_kernel(steps)
+            threads = rating_input.rating_threads(kernel, steps)
 
             def rating_progress(fraction):
                 steps.setProgress(100.0 * fraction)
@@ -196,7 +197,7 @@ class Sketch(TerrainSketchAlgorithm):
             try:
                 row_rating, col_rating = rating.rate_dem(
                     dem, valid, metric, row_spacing, col_spacing, z_factor, rating_progress,
-                    kernel=kernel)
+                    kernel=kernel, threads=threads)
             except Cancelled:
                 raise QgsProcessingException(self.tr("Cancelled: nothing was written.")) from None
         steps.setCurrentStep(1)

@@ -181,11 +181,11 @@ def spy(monkeypatch):
     calls = []
 
     def fake_rate_profiles(z, valid=None, metric=0, spacing=1.0, z_factor=1.0, progress=None,
-                           chunk_cells=None, kernel=None):
+                           chunk_cells=None, kernel=None, threads=None):
         z = np.array(z, dtype=float)
         spacing = np.array(spacing, dtype=float)
         calls.append(dict(z=z, valid=np.array(valid), metric=metric, spacing=spacing,
-                          z_factor=z_factor, kernel=kernel))
+                          z_factor=z_factor, kernel=kernel, threads=threads))
         if progress is not None and progress(0.5) is False:
             raise Cancelled()
         per_row = np.broadcast_to(spacing.reshape(-1), (z.shape[0],))
@@ -507,9 +507,11 @@ def test_cancel_in_the_column_pass_leaves_no_file(run_alg, write_dem, tmp_path, 
     assert os.listdir(tmp_path / "out") == []
 
 
-def test_cancel_while_a_strip_is_written_stops_before_the_next(run_alg, write_dem, tmp_path,
-                                                              monkeypatch, core_calls):
-    """Cancel is checked between strips too, not only by the rating core."""
+def test_cancel_while_a_strip_is_written_stops_soon_after(run_alg, write_dem, tmp_path,
+                                                         monkeypatch, core_calls):
+    """Cancel is checked between strips too, not only by the rating core.  A strip is written
+    (in the writer thread) while the next is rated, so a cancel during the first strip's
+    write stops the run within the next two strips (of eight), with nothing left behind."""
     from qgis.core import QgsProcessingException, QgsProcessingFeedback
 
     monkeypatch.setattr(rate_cells, "STRIP_CELLS", 16 * 40)
@@ -526,7 +528,7 @@ def test_cancel_while_a_strip_is_written_stops_before_the_next(run_alg, write_de
     (tmp_path / "out").mkdir()
     with pytest.raises(QgsProcessingException, match="Cancelled"):
         run_alg(dem, tmp_path / "out" / "r.tif", feedback=feedback)
-    assert core_calls == [(16, 40)]
+    assert 1 <= len(core_calls) <= 3 and set(core_calls) == {(16, 40)}
     assert os.listdir(tmp_path / "out") == []
 
 
@@ -634,3 +636,103 @@ def test_temporary_output(run_alg, write_dem, tmp_path):
     result = run_alg(dem, "TEMPORARY_OUTPUT")
     assert result["OUTPUT"].endswith(".tif") and os.path.isfile(result["OUTPUT"])
     check_output(result["OUTPUT"], dem, 0, 1.0, 30.0, 30.0)
+
+
+# ------------------------------------------------------------------------------ threads, encoding
+
+
+class _Log:
+    """A QgsProcessingFeedback keeping the log lines (made on first use: QGIS must be up)."""
+
+    def __new__(cls):
+        from qgis.core import QgsProcessingFeedback
+
+        class Feedback(QgsProcessingFeedback):
+            def __init__(self):
+                super().__init__()
+                self.lines = []
+
+            def pushInfo(self, info):  # noqa: N802 (QGIS's name)
+                self.lines.append(info)
+                super().pushInfo(info)
+
+        return Feedback()
+
+
+def thread_line(feedback):
+    return [line for line in feedback.lines if line.startswith("Rating on")]
+
+
+@pytest.mark.parametrize("kernel", ["numpy", "numba"])
+def test_threads_setting_and_identical_ratings(run_alg, write_dem, tmp_path, monkeypatch,
+                                               kernel):
+    """TERRAIN_SKETCH_THREADS caps the threads (the log says how many ran); one thread and
+    every core write the same ratings bit for bit."""
+    if kernel == "numba":
+        pytest.importorskip("numba")
+    monkeypatch.setenv(rating.KERNEL_VARIABLE, kernel)
+    monkeypatch.setattr(rating, "MIN_PROFILES_PER_THREAD", 8)  # split even this small DEM
+    z = terrain(90, 70, seed=21)
+    z[10:14, 20] = -9999
+    dem = write_dem(tmp_path / "dem.tif", z, (0, 30, 0, 0, 0, -30), 32611, -9999)
+    written = {}
+    for threads in ("1", "2"):
+        monkeypatch.setenv(rating.THREADS_VARIABLE, threads)
+        feedback = _Log()
+        run_alg(dem, tmp_path / f"r{threads}.tif", feedback=feedback)
+        running = min(int(threads), rating.available_cores())
+        assert thread_line(feedback) == [
+            f"Rating on {running} thread(s) of {rating.available_cores()} core(s) "
+            f"({rating.THREADS_VARIABLE}={threads} asks for {threads})."]
+        written[threads] = read_ratings(tmp_path / f"r{threads}.tif")[:2]
+    for a, b in zip(written["1"], written["2"]):
+        np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
+    check_output(tmp_path / "r2.tif", dem, 0, 1.0, 30.0, 30.0)
+
+
+def test_threads_from_qgis_settings(run_alg, write_dem, tmp_path, monkeypatch):
+    """Without TERRAIN_SKETCH_THREADS: QGIS Processing's Max Threads, else QGIS's own thread
+    limit, else every core; a bad TERRAIN_SKETCH_THREADS is refused by name."""
+    from qgis.core import QgsApplication, QgsProcessingException, QgsSettings
+
+    from terrain_sketch.algorithms import rating_input
+
+    monkeypatch.delenv(rating.THREADS_VARIABLE, raising=False)
+    dem = write_dem(tmp_path / "dem.tif", terrain(8, 9), (0, 30, 0, 0, 0, -30), 32611)
+    settings = QgsSettings()
+    saved = settings.value(rating_input.PROCESSING_MAX_THREADS, None)
+    try:
+        settings.setValue(rating_input.PROCESSING_MAX_THREADS, 1)
+        feedback = _Log()
+        run_alg(dem, tmp_path / "a.tif", feedback=feedback)
+        assert "(QGIS Processing setting Max Threads asks for 1)" in thread_line(feedback)[0]
+        settings.remove(rating_input.PROCESSING_MAX_THREADS)
+        monkeypatch.setattr(QgsApplication, "maxThreads", staticmethod(lambda: -1))
+        feedback = _Log()
+        run_alg(dem, tmp_path / "b.tif", feedback=feedback)
+        cores = rating.available_cores()
+        assert thread_line(feedback)[0].endswith(f"(every core asks for {cores}).")
+    finally:
+        if saved is None:
+            settings.remove(rating_input.PROCESSING_MAX_THREADS)
+        else:
+            settings.setValue(rating_input.PROCESSING_MAX_THREADS, saved)
+    monkeypatch.setenv(rating.THREADS_VARIABLE, "lots")
+    with pytest.raises(QgsProcessingException, match="TERRAIN_SKETCH_THREADS must be a whole"):
+        run_alg(dem, tmp_path / "c.tif")
+    assert not (tmp_path / "c.tif").exists()
+
+
+def test_ratings_are_written_with_zstd(run_alg, write_dem, tmp_path):
+    """The encoding chosen by measurement (docs/encoding.md): ZSTD, no predictor, tiled, one
+    band per tile; lossless (the values are checked against the core elsewhere)."""
+    dem = write_dem(tmp_path / "dem.tif", terrain(20, 30), (0, 30, 0, 0, 0, -30), 32611)
+    out = tmp_path / "r.tif"
+    run_alg(dem, out)
+    ds = gdal.Open(str(out))
+    structure = ds.GetMetadata("IMAGE_STRUCTURE")
+    assert structure.get("COMPRESSION") == "ZSTD"
+    assert structure.get("INTERLEAVE") == "BAND"
+    assert "PREDICTOR" not in structure or structure["PREDICTOR"] == "1"
+    ds = None
+    check_output(out, dem, 0, 1.0, 30.0, 30.0)
