@@ -231,6 +231,21 @@ class _Sink:
             raise write_failure(self.name, self.destination, reason, self.temporary)
         return True
 
+    def addFeatures(self, features, flags=None):  # noqa: N802 (QGIS's name)
+        ok = self._sink.addFeatures(features) if flags is None else \
+            self._sink.addFeatures(features, flags)
+        if not ok:
+            reason = self._sink.lastError() if hasattr(self._sink, "lastError") else ""
+            raise write_failure(self.name, self.destination, reason, self.temporary)
+        return True
+
+    def staged_geopackage(self):
+        """The temporary GeoPackage this sink writes, or None (another format, or not
+        staged: a memory layer, a URI)."""
+        if self.temporary and QFileInfo(self.temporary).suffix().lower() == "gpkg":
+            return self.temporary
+        return None
+
     def close(self):
         sink, self._sink = self._sink, None
         if sink is None:

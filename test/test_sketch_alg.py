@@ -916,3 +916,107 @@ def test_model_file_runs_in_qgis_process(qgis_process, run_sketch, bigtujunga150
     run_sketch(direct)
     assert features(strokes) == features(direct["OUTPUT_STROKES"])
     assert features(layout) == features(direct["OUTPUT_LAYOUT"])
+
+
+# ------------------------------------------------------------------------------ the bulk writer
+
+
+def dump_geopackage(path):
+    """Everything a reader sees of a written GeoPackage output: fields and their types,
+    geometry type, CRS, extent, and every feature's fid, attributes and geometry (ISO WKB)."""
+    import sqlite3
+
+    ds = ogr.Open(str(path))
+    layer = [ds.GetLayer(i) for i in range(ds.GetLayerCount())
+             if ds.GetLayer(i).GetName() != "layer_styles"][0]
+    defn = layer.GetLayerDefn()
+    fields = [(defn.GetFieldDefn(i).GetName(), defn.GetFieldDefn(i).GetTypeName(),
+               defn.GetFieldDefn(i).GetWidth()) for i in range(defn.GetFieldCount())]
+    features = [(f.GetFID(), tuple(f.GetField(i) for i in range(len(fields))),
+                 f.GetGeometryRef().ExportToIsoWkb()) for f in layer]
+    summary = (fields, layer.GetGeomType(), layer.GetSpatialRef().ExportToWkt(),
+               layer.GetExtent(), layer.GetFeatureCount(), features)
+    name, column = layer.GetName(), layer.GetGeometryColumn()
+    ds = None
+    with sqlite3.connect(str(path)) as db:
+        indexed = db.execute(f'SELECT COUNT(*) FROM "rtree_{name}_{column}"').fetchone()[0]
+        extent = db.execute("SELECT min_x, min_y, max_x, max_y FROM gpkg_contents WHERE "
+                            "table_name = ?", (name,)).fetchone()
+        # the triggers that keep the index and the feature count up to date on later edits
+        triggers = sorted(db.execute("SELECT name, sql FROM sqlite_master WHERE type = "
+                                     "'trigger'").fetchall())
+    assert any(trigger.startswith(f"rtree_{name}_{column}_") for trigger, _ in triggers)
+    return summary, indexed, extent, triggers
+
+
+def spatial_query(path, box):
+    """fids OGR returns for a spatial filter (through the GeoPackage's R-tree)."""
+    ds = ogr.Open(str(path))
+    layer = [ds.GetLayer(i) for i in range(ds.GetLayerCount())
+             if ds.GetLayer(i).GetName() != "layer_styles"][0]
+    layer.SetSpatialFilterRect(*box)
+    return sorted(f.GetFID() for f in layer)
+
+
+@pytest.mark.parametrize("cueing", [0, 1])
+def test_bulk_geopackage_writes_what_a_feature_sink_writes(run_sketch, rate, bigtujunga150,
+                                                           tmp_path, monkeypatch, cueing):
+    """Staged GeoPackage outputs are appended to in bulk (algorithms/geopackage_bulk.py); a
+    reader must see exactly what QGIS's feature sinks write: the same fields, values (NULL
+    max_rating of the horizon, the depth field of depth cueing), geometries, fids, extent,
+    and a spatial index holding every feature.  Three runs: bulk; feature sinks in batches
+    (the path of every other format); the bulk writer unavailable (the file reopened)."""
+    from terrain_sketch.algorithms import geopackage_bulk
+    from terrain_sketch.algorithms import sketch as sketch_alg
+
+    row, col = rate(bigtujunga150, tmp_path / "r.tif")
+    dumps = {}
+    for how in ("bulk", "feature sinks", "reopened"):
+        with monkeypatch.context() as patch:
+            if how == "feature sinks":
+                patch.setattr(sketch_alg, "_staged_geopackage", lambda target: None)
+            elif how == "reopened":
+                def unavailable(*args, **kwargs):
+                    raise geopackage_bulk.BulkUnavailable("planted")
+                patch.setattr(geopackage_bulk, "append_lines", unavailable)
+            out = tmp_path / how.replace(" ", "_")
+            params = defaults(bigtujunga150, out / "strokes.gpkg", out / "layout.gpkg",
+                              RATING=str(tmp_path / "r.tif"), DEPTH_CUEING=cueing)
+            run_sketch(params)
+            dumps[how] = {name: dump_geopackage(out / f"{name}.gpkg")
+                          for name in ("strokes", "layout")}
+    for name in ("strokes", "layout"):
+        (fields, geom_type, srs, extent, count, features), indexed, stored, _ = \
+            dumps["bulk"][name]
+        assert count == len(features) == indexed > 100
+        assert [f[0] for f in features] == list(range(1, count + 1))
+        assert ("depth" in [f[0] for f in fields]) == bool(cueing)
+        assert any(f[1][0] == "horizon" and f[1][6] is None for f in features)
+        np.testing.assert_allclose(stored, (extent[0], extent[2], extent[1], extent[3]),
+                                   rtol=1e-14)
+        for how in ("feature sinks", "reopened"):
+            assert dumps[how][name] == dumps["bulk"][name], (name, how)
+        # The index answers a spatial query as a scan of the geometries does.
+        box = (extent[0], extent[2], (extent[0] + extent[1]) / 2, (extent[2] + extent[3]) / 2)
+        path = tmp_path / "bulk" / f"{name}.gpkg"
+        ring = ogr.Geometry(ogr.wkbLinearRing)
+        for x, y in ((box[0], box[1]), (box[2], box[1]), (box[2], box[3]), (box[0], box[3]),
+                     (box[0], box[1])):
+            ring.AddPoint_2D(x, y)
+        rectangle = ogr.Geometry(ogr.wkbPolygon)
+        rectangle.AddGeometry(ring)
+        expected = [fid for fid, _, wkb in features
+                    if ogr.CreateGeometryFromWkb(bytes(wkb)).Intersects(rectangle)]
+        assert spatial_query(path, box) == expected and 0 < len(expected) < count
+        # Each feature's index entry is its envelope (as 32-bit floats, rounded outwards).
+        import sqlite3
+        with sqlite3.connect(str(path)) as db:
+            index = {row[0]: row[1:] for row in db.execute(
+                f'SELECT id, minx, maxx, miny, maxy FROM "rtree_{name}_geom"')}
+        assert sorted(index) == [fid for fid, _, _ in features]
+        for fid, _, wkb in features:
+            envelope = np.array(ogr.CreateGeometryFromWkb(bytes(wkb)).GetEnvelope())
+            entry = np.array(index[fid])
+            assert np.all(entry[[0, 2]] <= envelope[[0, 2]])
+            assert np.all(entry[[1, 3]] >= envelope[[1, 3]])
+            np.testing.assert_allclose(entry, envelope, rtol=1e-6, atol=1e-6)
