@@ -6,8 +6,8 @@ create the table (its fields, geometry column, CRS, spatial index and OGR's trig
 empty, and appends the rows here: geometry blobs built in NumPy for all features at once
 (GeoPackage binary: a header with the envelope, then ISO WKB), one ``executemany`` for the rows,
 the spatial index filled from the same envelopes (its per-row triggers, which call SpatiaLite
-style functions only GDAL provides, are dropped for the insert and made again), and the extent
-and feature count OGR keeps set to what they would be.  Reading the file back through OGR or
+style functions only GDAL provides, and OGR's feature-count triggers are dropped for the insert
+and made again), and the extent and feature count OGR keeps set to what they would be.  Reading the file back through OGR or
 QGIS gives the same features, fields and geometries as writing them one by one through the sink
 (test_sketch_alg checks it).
 
@@ -117,9 +117,11 @@ def append_lines(path, field_names, rows, blobs, envelopes, progress=None, batch
         has_rtree = connection.execute(
             "SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = ?",
             (rtree,)).fetchone() is not None
+        # The R-tree's triggers and OGR's feature-count triggers fire once a row; both are
+        # brought up to date at the end instead (half the time of the rows' insert).
         triggers = [(name, sql) for name, sql in connection.execute(
             "SELECT name, sql FROM sqlite_master WHERE type = 'trigger' AND tbl_name = ?",
-            (table,)) if name.startswith(rtree + "_")]
+            (table,)) if name.startswith(rtree + "_") or "feature_count" in name]
         connection.execute("BEGIN IMMEDIATE")
         try:
             first = connection.execute('SELECT COALESCE(MAX("{0}"), 0) FROM "{1}"'.format(

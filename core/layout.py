@@ -68,6 +68,8 @@ def visible_intervals(Y, valid=None, progress=None):
 
     seg = valid[:, :-1] & valid[:, 1:]
     Yz = np.where(valid, Y, 0.0)  # keeps NaN out of the arithmetic; absent segments are masked
+    if _compiled():
+        return _compiled_intervals(Yz, seg, t0, t1, progress)
     rows = np.arange(M)
     cap = _INITIAL_CAPACITY
     T = np.zeros((M, cap))      # envelope breakpoints, increasing, T[:, 0] = 0, T[:, n-1] = 1
@@ -133,6 +135,34 @@ def visible_intervals(Y, valid=None, progress=None):
         V = np.where(upd[:, None], V_new, V)
         n = np.where(upd, new_n, n)
 
+    if progress is not None and progress(1.0) is False:
+        raise Cancelled()
+    return t0, t1
+
+
+def _compiled():
+    """Whether the compiled hidden-line pass (layout_numba) runs: when the rating kernel
+    chosen ($TERRAIN_SKETCH_KERNEL, core.rating.choose_kernel) is numba."""
+    from . import rating
+
+    try:
+        return rating.choose_kernel() == "numba"
+    except ValueError:
+        return False
+
+
+def _compiled_intervals(Yz, seg, t0, t1, progress):
+    """visible_intervals by layout_numba, bit for bit the same, in chunks of intervals so that
+    progress is reported (and a cancel seen) between them."""
+    from .layout_numba import intervals
+
+    M = seg.shape[1]
+    chunks = min(M, 64)
+    bounds = np.linspace(0, M, chunks + 1).round().astype(np.int64)
+    for c in range(chunks):
+        if progress is not None and progress(c / chunks) is False:
+            raise Cancelled()
+        intervals(Yz, seg, bounds[c], bounds[c + 1], t0, t1)
     if progress is not None and progress(1.0) is False:
         raise Cancelled()
     return t0, t1

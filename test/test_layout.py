@@ -512,3 +512,66 @@ def test_simplify_short_and_bad_input():
         layout.simplify_polyline(two, -1.0, 0)
     with pytest.raises(ValueError):
         layout.simplify_polyline(np.zeros((3, 3)), 1.0, 0)
+
+
+# ---------------------------------------------------------------- the compiled hidden-line pass
+
+
+def both_passes(monkeypatch, Y, valid=None):
+    """visible_intervals with the NumPy pass and with the compiled one (core/layout_numba)."""
+    out = []
+    for kernel in ("numpy", "numba"):
+        monkeypatch.setenv("TERRAIN_SKETCH_KERNEL", kernel)
+        out.append(layout.visible_intervals(Y, valid))
+    return out
+
+
+def assert_same_bits(a, b):
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x.view(np.int64), y.view(np.int64))
+
+
+def test_compiled_hidden_lines_are_the_numpy_ones(monkeypatch):
+    """Bit for bit (NaNs and signed zeros included) on random walks, noise with nodata and a
+    mask, and small integers with exact ties between profiles everywhere."""
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(31)
+    grids = []
+    for trial in range(40):
+        D, K = int(rng.integers(1, 50)), int(rng.integers(2, 60))
+        Y = rng.normal(size=(D, K)).cumsum(axis=1) + 0.3 * np.arange(D)[:, None]
+        if trial % 4 == 0:
+            Y = rng.integers(0, 4, size=(D, K)).astype(float)
+        if trial % 3 == 0:
+            Y[rng.random(Y.shape) < 0.1] = NAN
+        grids.append((Y, rng.random(Y.shape) > 0.1 if trial % 5 == 0 else None))
+    for Y, valid in grids:
+        numpy_pass, compiled = both_passes(monkeypatch, Y, valid)
+        assert_same_bits(numpy_pass, compiled)
+    assert sum(np.isfinite(t0).sum() for t0, _ in [both_passes(monkeypatch, *g)[1]
+                                                  for g in grids[:5]]) > 100
+
+
+def test_compiled_hidden_lines_on_a_real_dem(monkeypatch):
+    pytest.importorskip("numba")
+    if not REAL_CROP.is_file():
+        pytest.skip(f"real DEM crop not found at {REAL_CROP}")
+    gdal = pytest.importorskip("osgeo.gdal")
+    dataset = gdal.Open(str(REAL_CROP))  # kept while its band is read
+    z = dataset.GetRasterBand(1).ReadAsArray().astype(float)[::-1][:300]
+    Y = 100.0 + (np.arange(z.shape[0])[:, None] + 0.5) * 2.0 + 3.0 * (z - z.min())
+    numpy_pass, compiled = both_passes(monkeypatch, Y)
+    assert_same_bits(numpy_pass, compiled)
+    hidden = np.isnan(compiled[0]).mean()
+    assert 0.2 < hidden < 0.99  # a real test: much is hidden, not everything
+
+
+def test_compiled_hidden_lines_report_progress_and_cancel(monkeypatch):
+    pytest.importorskip("numba")
+    monkeypatch.setenv("TERRAIN_SKETCH_KERNEL", "numba")
+    Y = np.random.default_rng(2).normal(size=(50, 300)).cumsum(axis=1)
+    seen = []
+    layout.visible_intervals(Y, progress=lambda f: seen.append(f))
+    assert len(seen) >= 50 and seen == sorted(seen) and seen[-1] == 1.0
+    with pytest.raises(Cancelled):
+        layout.visible_intervals(Y, progress=lambda f: f < 0.5)
