@@ -1,8 +1,8 @@
 """Compiled rating kernels (numba), giving the same ratings as rating.py bit for bit.
 
 Imported only when numba is importable.  Each profile is rated on its own, profiles in
-parallel threads.  Visvalingam finds the least metric of a run of valid cells through block
-minima, lowest index first on ties, like the NumPy kernel.  The arithmetic is written in the
+parallel threads.  Visvalingam finds the least metric of a run of valid cells at the root of a
+tournament tree, lowest index first on ties, as the NumPy kernel's block minima do.  The arithmetic is written in the
 same order as the NumPy kernel so every rating is identical.
 
 The rule is the NumPy kernel's (SPEC section 1): the bound is the magnitude of the previous
@@ -53,21 +53,10 @@ def _dist(area, z, a, c, dx, zf):
 
 
 @numba.njit(cache=True)
-def _block_min(key, start, stop):
-    least = np.inf
-    for j in range(start, stop):
-        if key[j] < least:
-            least = key[j]
-    return least
-
-
-@numba.njit(cache=True)
 def _vw_run(z, lo, hi, dx, zf, use_distance, out):
     """Rate the run of valid cells z[lo..hi] of one profile into out (unscaled areas).
 
-    The least key is found through a two-level minimum, as in rating._visvalingam: blocks of
-    about sqrt(n) cells keep their least key, so an elimination scans the block minima and
-    one block (lowest index first on ties), with no branches that mispredict as a heap's do.
+    The least key (lowest index first on ties) is at the root of a tournament tree.
     """
     for i in range(lo, hi + 1):
         out[i] = 0.0
@@ -99,41 +88,38 @@ def _vw_run(z, lo, hi, dx, zf, use_distance, out):
         key[j] = _dist(ar, zr, a, c, dx, zf) if use_distance else np.abs(ar)
         count += 1
         j = c
-    block = 8
-    while block * block < n:
-        block *= 2
-    n_blocks = (n + block - 1) // block
-    block_min = np.empty(n_blocks)
-    for k in range(n_blocks):
-        block_min[k] = _block_min(key, k * block, min(n, k * block + block))
+    # A tournament tree over the keys: node p holds the least key of its two children and
+    # where it lies, the left child (lower cells) winning ties, so the root is the least key
+    # at the lowest index.  Changing a key updates its log2(n) ancestors: the cost of an
+    # elimination grows as log n, not as the block scans' sqrt(n), so time per cell stays
+    # flat on long profiles.
+    size = 1
+    while size < n:
+        size *= 2
+    tree_key = np.full(2 * size, np.inf)
+    tree_at = np.zeros(2 * size, dtype=np.int64)
+    for i in range(n):
+        tree_key[size + i] = key[i]
+        tree_at[size + i] = i
+    for p in range(size - 1, 0, -1):
+        _pull(tree_key, tree_at, p)
     running = 0.0
     for _ in range(count):
-        least = np.inf
-        blk = 0
-        for k in range(n_blocks):
-            if block_min[k] < least:
-                least = block_min[k]
-                blk = k
+        least = tree_key[1]
         if least == np.inf:
             break  # only if keys overflowed, which rating._prepare rules out
-        start = blk * block
-        stop = min(n, start + block)
-        b = start
-        while b < stop - 1 and key[b] != least:
-            b += 1
-        if key[b] != least:
-            break  # a stale block minimum (NaN keys): stop rather than unlink a wrong cell
+        b = tree_at[1]
         rated = sign[b] * (least if least > running else running)
         running = np.abs(rated)
         out[lo + b] = rated
         key[b] = np.inf
+        _set(tree_key, tree_at, size, b, np.inf)
         a = prev[b]
         c = nxt[b]
         nxt[a] = c
         prev[c] = a
         for m in (a, c):
-            old = key[m]
-            if old == np.inf:
+            if key[m] == np.inf:
                 continue  # an end
             mp = prev[m]
             mn = nxt[m]
@@ -142,14 +128,31 @@ def _vw_run(z, lo, hi, dx, zf, use_distance, out):
                 sign[m] = _sign(ar)
             k2 = _dist(ar, zr, mp, mn, dx, zf) if use_distance else np.abs(ar)
             key[m] = k2
-            other = m // block
-            if other != blk:
-                if k2 < block_min[other]:
-                    block_min[other] = k2
-                elif old == block_min[other] and k2 > old:
-                    block_min[other] = _block_min(key, other * block,
-                                                  min(n, other * block + block))
-        block_min[blk] = _block_min(key, start, stop)
+            _set(tree_key, tree_at, size, m, k2)
+
+
+@numba.njit(cache=True, inline="always")
+def _pull(tree_key, tree_at, p):
+    """Node p takes the lesser of its children (the left one on ties)."""
+    left = 2 * p
+    right = left + 1
+    if tree_key[left] <= tree_key[right]:
+        tree_key[p] = tree_key[left]
+        tree_at[p] = tree_at[left]
+    else:
+        tree_key[p] = tree_key[right]
+        tree_at[p] = tree_at[right]
+
+
+@numba.njit(cache=True, inline="always")
+def _set(tree_key, tree_at, size, i, value):
+    """Key i becomes ``value``; its ancestors are brought up to date."""
+    p = size + i
+    tree_key[p] = value
+    p >>= 1
+    while p >= 1:
+        _pull(tree_key, tree_at, p)
+        p >>= 1
 
 
 @numba.njit(cache=True)
