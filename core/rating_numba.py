@@ -2,8 +2,8 @@
 
 Imported only when numba is importable.  Each profile is rated on its own, profiles in
 parallel threads.  Visvalingam finds the least metric of a run of valid cells at the root of a
-tournament tree, lowest index first on ties, as the NumPy kernel's block minima do.  The arithmetic is written in the
-same order as the NumPy kernel so every rating is identical.
+tournament tree, lowest index first on ties, as the NumPy kernel's block minima do.  The
+arithmetic is written in the same order as the NumPy kernel so every rating is identical.
 
 The rule is the NumPy kernel's (SPEC section 1): the bound is the magnitude of the previous
 rating and never falls; a zero area rates 0 only while the bound is 0, and a late zero is rated
