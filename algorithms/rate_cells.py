@@ -42,6 +42,12 @@ BAND_DESCRIPTIONS = ("Row rating (profiles west to east)",
 # memory ratecells needs beyond QGIS's own is a strip's, whatever the DEM's size, about 90
 # bytes a cell with the NumPy kernel and 55 with numba (measured; README "Memory and speed").
 STRIP_CELLS = 1_000_000
+# ... but at least this many profiles a strip while that stays within MAX_STRIP_CELLS (a
+# 100,000 x 100,000 mosaic: 128 x 100,000 cells, about 0.6 GB), so that the output's tiles stay
+# 128 cells a side on very long profiles (not 16: tiny compressed tiles, a huge tile index) and
+# the column pass reads each tile of the DEM no more than twice.
+MIN_STRIP_PROFILES = 128
+MAX_STRIP_CELLS = 16_000_000
 
 
 class RateCells(TerrainSketchAlgorithm):
@@ -371,18 +377,30 @@ def _compression(driver):
 
 
 def _tile_size(width, height):
-    """The largest GeoTIFF tile side (256 down to 16) whose strips stay within STRIP_CELLS."""
+    """The largest GeoTIFF tile side (256 down to 16) that the strips of whole rows and of
+    whole columns both hold whole (see _strips), so that every tile is written once."""
+    per_strip = min(_profiles_per_strip(width), _profiles_per_strip(height))
     for tile in (256, 128, 64, 32):
-        if tile * max(width, height) <= STRIP_CELLS:
+        if tile <= per_strip:
             return tile
     return 16
 
 
+def _profiles_per_strip(across):
+    """Profiles of ``across`` cells in a strip: STRIP_CELLS' worth, at least
+    MIN_STRIP_PROFILES while those fit in MAX_STRIP_CELLS, at least one."""
+    across = max(across, 1)
+    per_strip = STRIP_CELLS // across
+    if per_strip < MIN_STRIP_PROFILES:
+        per_strip = max(per_strip, min(MIN_STRIP_PROFILES, MAX_STRIP_CELLS // across))
+    return max(1, per_strip)
+
+
 def _strips(length, across, block):
-    """(first, count) of strips of whole profiles of ``across`` cells each: at most STRIP_CELLS
-    cells (or one profile), and a whole number of ``block`` profiles when that fits, so that
+    """(first, count) of strips of whole profiles of ``across`` cells each (see
+    _profiles_per_strip), and a whole number of ``block`` profiles when that fits, so that
     every block of the output is written once."""
-    per_strip = max(1, STRIP_CELLS // max(across, 1))
+    per_strip = _profiles_per_strip(across)
     if per_strip >= length:
         per_strip = length  # one strip: the whole grid fits
     elif per_strip >= block:

@@ -238,6 +238,7 @@ def test_geographic_spacing_per_row(run_alg, write_dem, tmp_path, spy, monkeypat
     """Per-row spacing, also when the rows come in several strips (each strip gets its rows'
     spacings) and the columns in several strips."""
     monkeypatch.setattr(rate_cells, "STRIP_CELLS", 250)  # 8 rows or 6 columns a strip
+    monkeypatch.setattr(rate_cells, "MIN_STRIP_PROFILES", 1)
     z = terrain(40, 30)
     gt = (-72.0, 3 / 3600, 0, 45.0, 0, -3 / 3600)
     dem = write_dem(tmp_path / "dem.tif", z, gt, 4326)
@@ -322,6 +323,7 @@ def test_failure_in_the_core_leaves_no_file(run_alg, write_dem, tmp_path, monkey
 def test_failure_while_writing_leaves_no_file(run_alg, write_dem, tmp_path, monkeypatch):
     """GDAL's write fails half-way, after the first strip went into the temporary file."""
     monkeypatch.setattr(rate_cells, "STRIP_CELLS", 64)
+    monkeypatch.setattr(rate_cells, "MIN_STRIP_PROFILES", 1)
     real_write = gdal.Band.WriteArray
     writes, seen = [], []
 
@@ -402,6 +404,7 @@ def test_strips_rate_exactly_as_the_whole_dem(run_alg, write_dem, tmp_path, monk
     4 columns, across the output's 16-cell tiles; 2240 cells: 32 rows and 32 columns, on its
     32-cell tiles."""
     monkeypatch.setattr(rate_cells, "STRIP_CELLS", strip_cells)
+    monkeypatch.setattr(rate_cells, "MIN_STRIP_PROFILES", 1)
     z = terrain(70, 50, seed=11)
     z[3, 10:20] = z[40:45, 7] = z[69, 49] = -9999
     gt = (-3.0, 3 / 3600, 0, 52.0, 0, -3 / 3600)  # geographic: a spacing per row
@@ -496,6 +499,8 @@ def test_cancel_in_the_column_pass_leaves_no_file(run_alg, write_dem, tmp_path, 
     from qgis.core import QgsProcessingException, QgsProcessingFeedback
 
     monkeypatch.setattr(rate_cells, "STRIP_CELLS", 16 * 100)  # 16 rows or columns a strip
+
+    monkeypatch.setattr(rate_cells, "MIN_STRIP_PROFILES", 1)
     z = terrain(100, 80, seed=8)
     dem = write_dem(tmp_path / "dem.tif", z, (0, 30, 0, 0, 0, -30), 32611)
     feedback = QgsProcessingFeedback()
@@ -515,6 +520,8 @@ def test_cancel_while_a_strip_is_written_stops_soon_after(run_alg, write_dem, tm
     from qgis.core import QgsProcessingException, QgsProcessingFeedback
 
     monkeypatch.setattr(rate_cells, "STRIP_CELLS", 16 * 40)
+
+    monkeypatch.setattr(rate_cells, "MIN_STRIP_PROFILES", 1)
     feedback = QgsProcessingFeedback()
     real_write = gdal.Band.WriteArray
     # The DEM first: writing it must not already cancel (QGIS 3.40 keeps that cancel).
@@ -537,6 +544,8 @@ def test_progress_moves_smoothly(run_alg, write_dem, tmp_path, monkeypatch):
     from qgis.core import QgsProcessingFeedback
 
     monkeypatch.setattr(rate_cells, "STRIP_CELLS", 16 * 60)
+
+    monkeypatch.setattr(rate_cells, "MIN_STRIP_PROFILES", 1)
     dem = write_dem(tmp_path / "dem.tif", terrain(60, 64, seed=9), (0, 30, 0, 0, 0, -30), 32611)
     feedback = QgsProcessingFeedback()
     seen = []
@@ -736,3 +745,18 @@ def test_ratings_are_written_with_zstd(run_alg, write_dem, tmp_path):
     assert "PREDICTOR" not in structure or structure["PREDICTOR"] == "1"
     ds = None
     check_output(out, dem, 0, 1.0, 30.0, 30.0)
+
+
+def test_strips_and_tiles_of_very_long_profiles():
+    """A strip holds STRIP_CELLS' worth of profiles, but at least MIN_STRIP_PROFILES while
+    that fits in MAX_STRIP_CELLS: tiles of 128 cells, not 16, on a national mosaic."""
+    assert rate_cells._tile_size(1000, 1000) == 256
+    assert rate_cells._tile_size(8000, 5000) == 128
+    assert rate_cells._tile_size(16000, 16000) == 128
+    assert rate_cells._tile_size(100_000, 100_000) == 128
+    strips = list(rate_cells._strips(100_000, 100_000, 128))
+    assert strips[0] == (0, 128) and strips[-1] == (99_968, 32) and len(strips) == 782
+    assert 128 * 100_000 <= rate_cells.MAX_STRIP_CELLS
+    # beyond MAX_STRIP_CELLS / 128 cells a profile, the strips hold what fits
+    assert rate_cells._profiles_per_strip(1_000_000) == 16
+    assert list(rate_cells._strips(3, 10, 256)) == [(0, 3)]  # the whole grid in one strip
