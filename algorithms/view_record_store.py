@@ -30,7 +30,8 @@ from qgis.PyQt.QtCore import QCoreApplication, QFileInfo
 
 from ..core import view_record
 from ..core.view_record import KEY, SIDECAR_SUFFIX, ViewRecordError
-from . import outputs, raster_input
+from . import outputs
+from .gdal_access import gdal_error_message, gdal_quietly
 
 
 def tr(string):
@@ -70,19 +71,19 @@ def write_geopackage(path, record, layer_name=None):
     """Set the metadata item on the layer ``layer_name`` (None: the only one) of the
     GeoPackage ``path``, through GDAL, and check it by reading it back."""
     text = view_record.to_json(record)
-    dataset = raster_input.gdal_quietly(gdal.OpenEx, path, gdal.OF_VECTOR | gdal.OF_UPDATE)
+    dataset = gdal_quietly(gdal.OpenEx, path, gdal.OF_VECTOR | gdal.OF_UPDATE)
     if dataset is None:
-        raise OSError(raster_input.gdal_error_message() or "GDAL could not open it for update")
+        raise OSError(gdal_error_message() or "GDAL could not open it for update")
     try:
         layer = _gdal_layer(dataset, layer_name)
         if layer is None:
             raise OSError("it has no layer {0}".format(layer_name))
         gdal.ErrorReset()
-        if raster_input.gdal_quietly(layer.SetMetadataItem, KEY, text) is False:
-            raise OSError(raster_input.gdal_error_message() or "SetMetadataItem failed")
-        raster_input.gdal_quietly(dataset.FlushCache)
+        if gdal_quietly(layer.SetMetadataItem, KEY, text) is False:
+            raise OSError(gdal_error_message() or "SetMetadataItem failed")
+        gdal_quietly(dataset.FlushCache)
         if gdal.GetLastErrorType() >= gdal.CE_Failure:
-            raise OSError(raster_input.gdal_error_message())
+            raise OSError(gdal_error_message())
     finally:
         layer = None
         dataset = None  # closes the file: GDAL writes gpkg_metadata now
@@ -104,7 +105,7 @@ def _gdal_layer(dataset, layer_name):
 
 def read_geopackage(path, layer_name=None):
     """The metadata item's text of a GeoPackage layer, or None."""
-    dataset = raster_input.gdal_quietly(gdal.OpenEx, path, gdal.OF_VECTOR | gdal.OF_READONLY)
+    dataset = gdal_quietly(gdal.OpenEx, path, gdal.OF_VECTOR | gdal.OF_READONLY)
     if dataset is None:
         return None
     layer = _gdal_layer(dataset, layer_name)
