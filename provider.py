@@ -8,9 +8,11 @@ from qgis.PyQt.QtGui import QIcon
 from .algorithms.compare_methods import CompareMethods
 from .algorithms.core_cells import CoreCells
 from .algorithms.export_layout import ExportLayout
+from .algorithms.place_layer import PlaceLayer
 from .algorithms.profiles import Profiles
 from .algorithms.rate_cells import RateCells
 from .algorithms.sketch import Sketch
+from .algorithms.summits import Summits
 from .algorithms.tolerance_guide import ToleranceGuide
 
 PLUGIN_DIR = os.path.dirname(__file__)
@@ -57,3 +59,5 @@ class TerrainSketchProvider(QgsProcessingProvider):
         self.addAlgorithm(ToleranceGuide())
         self.addAlgorithm(CompareMethods())
         self.addAlgorithm(ExportLayout())
+        self.addAlgorithm(PlaceLayer())
+        self.addAlgorithm(Summits())

@@ -8,7 +8,9 @@ if Qgis.QGIS_VERSION_INT >= 33800:
 
     FIELD_STRING, FIELD_INT, FIELD_DOUBLE = (QMetaType.Type.QString, QMetaType.Type.Int,
                                              QMetaType.Type.Double)
+    FIELD_BOOL = QMetaType.Type.Bool
 else:
     from qgis.PyQt.QtCore import QVariant
 
     FIELD_STRING, FIELD_INT, FIELD_DOUBLE = QVariant.String, QVariant.Int, QVariant.Double
+    FIELD_BOOL = QVariant.Bool

@@ -62,6 +62,7 @@ class ExportLayout(TerrainSketchAlgorithm):
     ICON = "exportlayout.svg"
     LAYOUT = "LAYOUT"
     LAYERS = "LAYERS"
+    LAYERS_ABOVE = "LAYERS_ABOVE"
     WIDTH = "WIDTH"
     HEIGHT = "HEIGHT"
     MARGIN = "MARGIN"
@@ -98,6 +99,9 @@ class ExportLayout(TerrainSketchAlgorithm):
             "<p><b>Other layers</b> (optional): more layers drawn beneath the sketch, e.g. "
             "the <i>Profile lines</i> baseline or a second sketch, in the sketch layout's "
             "coordinates.</p>"
+            "<p><b>Layers drawn above</b> (optional): layers drawn over the sketch with their "
+            "styles and labels, e.g. the output of <i>Place layer into sketch</i> (summits, "
+            "rivers, contours placed into it); the first listed on top.</p>"
             "<p><b>Page width</b> and <b>Page height</b>, in millimetres (A4 landscape: 297 x "
             "210), and the white <b>Margin</b> around the drawing, in millimetres. The "
             "strokes keep their width in millimetres, so a larger page gives a finer "
@@ -113,6 +117,13 @@ class ExportLayout(TerrainSketchAlgorithm):
         self.addParameter(QgsProcessingParameterMultipleLayers(
             self.LAYERS, self.tr("Other layers (drawn beneath the sketch)"),
             QgsProcessing.SourceType.TypeMapLayer, optional=True))
+        above = QgsProcessingParameterMultipleLayers(
+            self.LAYERS_ABOVE, self.tr("Layers drawn above the sketch (placed layers)"),
+            QgsProcessing.SourceType.TypeMapLayer, optional=True)
+        if hasattr(above, "setHelp"):
+            above.setHelp(self.tr("Drawn over the sketch with their styles and labels: the "
+                                  "outputs of Place layer into sketch."))
+        self.addParameter(above)
         for name, label, default, minimum in (
                 (self.WIDTH, "Page width (mm)", 297.0, 10.0),
                 (self.HEIGHT, "Page height (mm)", 210.0, 10.0),
@@ -138,6 +149,10 @@ class ExportLayout(TerrainSketchAlgorithm):
         others = [layer for layer in
                   self.parameterAsLayerList(parameters, self.LAYERS, context) or []
                   if layer is not None and layer.id() != sketch_layer.id()]
+        above = [layer for layer in
+                 self.parameterAsLayerList(parameters, self.LAYERS_ABOVE, context) or []
+                 if layer is not None and layer.id() != sketch_layer.id()]
+        others = [layer for layer in others if layer.id() not in {a.id() for a in above}]
         width, height, margin = (self.parameterAsDouble(parameters, name, context)
                                  for name in (self.WIDTH, self.HEIGHT, self.MARGIN))
         dpi = self.parameterAsInt(parameters, self.DPI, context)
@@ -166,9 +181,10 @@ class ExportLayout(TerrainSketchAlgorithm):
                 "The sketch layout layer has nothing to draw (no features or an empty extent)."))
 
         project = context.project() or QgsProject.instance()
-        for layer in [sketch_layer] + others:
+        for layer in [sketch_layer] + others + above:
             self._ensure_style(layer, project, feedback)
-        layout = self._layout(project, sketch_layer, others, extent, width, height, margin)
+        layout = self._layout(project, sketch_layer, others, extent, width, height, margin,
+                              above)
         exporter = QgsLayoutExporter(layout)
         written = {}
         try:
@@ -198,7 +214,8 @@ class ExportLayout(TerrainSketchAlgorithm):
             feedback.pushInfo(self.tr("{0}: no saved style, drawn with the thesis's "
                                       "symbolism.").format(layer.name()))
 
-    def _layout(self, project, sketch_layer, others, extent, width, height, margin):
+    def _layout(self, project, sketch_layer, others, extent, width, height, margin,
+                above=()):
         layout = QgsPrintLayout(project)
         layout.initializeDefaults()
         page = layout.pageCollection().page(0)
@@ -213,7 +230,7 @@ class ExportLayout(TerrainSketchAlgorithm):
         item.attemptMove(QgsLayoutPoint(margin, margin, MILLIMETRES))
         item.attemptResize(QgsLayoutSize(width - 2 * margin, height - 2 * margin, MILLIMETRES))
         item.setCrs(sketch_layer.crs())
-        item.setLayers([sketch_layer] + others)  # the first is drawn on top
+        item.setLayers(list(above) + [sketch_layer] + others)  # the first is drawn on top
         item.setKeepLayerSet(True)
         # The extent enlarged to the map's shape: setExtent then keeps the map's size.
         item.setExtent(fitted_extent(extent, width - 2 * margin, height - 2 * margin))
