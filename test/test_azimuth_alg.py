@@ -1,9 +1,9 @@
 """terrainsketch:sketch beyond the thesis (issue 6), end to end: any azimuth, depth cueing,
-depth-dependent detail, tick symbolism and the plan-oblique recipe (docs/recipes.md).
+depth-dependent detail, tick symbolism and the plan-oblique recipe (docs/placement.md).
 
 Through processing.run (in this process) and through qgis_process on a real DEM.  Outputs are
 read back from the written GeoPackages and checked against the DEM itself, the cardinal views,
-the recipe as docs/recipes.md writes it, and pictures rendered by QGIS.
+the recipe as docs/placement.md writes it, and pictures rendered by QGIS.
 """
 import math
 import re
@@ -16,7 +16,7 @@ ALG = "terrainsketch:sketch"
 TYPE_KEYS = ("POS_PARALLEL", "POS_ORTHOGONAL", "NEG_ORTHOGONAL", "NEG_PARALLEL")
 SPEC_FIELDS = ["stroke_type", "profile", "first_cell", "last_cell", "n_cells", "n_core",
                "max_rating"]
-RECIPES = Path(__file__).resolve().parent.parent / "docs" / "recipes.md"
+RECIPES = Path(__file__).resolve().parent.parent / "docs" / "placement.md"
 
 
 def parameters(dem, out_dir, tag, **extra):
@@ -420,19 +420,23 @@ def test_ticks_render_as_vertical_marks(run, write_dem, tmp_path):
 
 # ---------------------------------------------------------------- plan-oblique recipe
 
-def readme_block(marker):
-    """The fenced code block after ``<!-- marker -->`` in docs/recipes.md."""
+def recipe_call(marker="plan-oblique-placelayer"):
+    """The processing.run parameters of the recipe in docs/placement.md."""
+    import ast
+
     text = RECIPES.read_text()
-    found = re.search(r"<!-- " + re.escape(marker) + r" -->\s*```[a-z]*\n(.*?)```", text, re.S)
-    assert found, f"docs/recipes.md has no block marked {marker}"
-    return found.group(1).strip()
+    found = re.search(r"<!-- " + re.escape(marker) + r' -->\s*```[a-z]*\n'
+                      r'processing\.run\("(terrainsketch:placelayer)", (\{.*?\})\)\s*```',
+                      text, re.S)
+    assert found, f"docs/placement.md has no placelayer call marked {marker}"
+    return found.group(1), ast.literal_eval(found.group(2))
 
 
 def test_plan_oblique_recipe_lines_up_other_layers(run, write_dem, tmp_path):
-    """The recipe (docs/recipes.md): the south view with separation = cell size; points and lines draped on
-    the DEM and shifted up by VE (z - z_min) with the recipe's expressions land exactly on the
-    sketch: a point at a cell centre onto the layout vertex of that cell, a road along a row
-    onto that row's profile wherever the profile is drawn."""
+    """The recipe (docs/placement.md): the south view with separation = cell size, layers
+    placed with the recipe's own placelayer call: a point anywhere on the DEM lands at
+    (x, y + VE (z - z_min)), z bilinear between the cell centres; a road along a row lands on
+    that row's profile as the sketch drew it, wherever the sketch shows it."""
     import processing
     from qgis.core import QgsFeature, QgsGeometry, QgsPointXY, QgsVectorLayer
 
@@ -449,32 +453,47 @@ def test_plan_oblique_recipe_lines_up_other_layers(run, write_dem, tmp_path):
     def centre(r, c):
         return GT[0] + (c + 0.5) * cell, GT[3] - (r + 0.5) * cell
 
-    points = QgsVectorLayer("Point?crs=EPSG:32610", "towns", "memory")
-    roads = QgsVectorLayer("LineString?crs=EPSG:32610", "roads", "memory")
-    cells = [(r, c) for r in range(0, 30, 3) for c in range(1, 36, 4)]
-    for r, c in cells:
-        f = QgsFeature()
-        f.setGeometry(QgsGeometry.fromPointXY(QgsPointXY(*centre(r, c))))
-        points.dataProvider().addFeatures([f])
+    def bilinear(x, y):
+        col = min(max((x - GT[0]) / cell - 0.5, 0), z.shape[1] - 1)
+        row = min(max((GT[3] - y) / cell - 0.5, 0), z.shape[0] - 1)
+        c0, r0 = min(int(col), z.shape[1] - 2), min(int(row), z.shape[0] - 2)
+        tc, tr = col - c0, row - r0
+        return ((1 - tr) * ((1 - tc) * z[r0, c0] + tc * z[r0, c0 + 1])
+                + tr * ((1 - tc) * z[r0 + 1, c0] + tc * z[r0 + 1, c0 + 1]))
+
+    towns = QgsVectorLayer("Point?crs=EPSG:32610&field=name:string", "towns", "memory")
+    roads = QgsVectorLayer("LineString?crs=EPSG:32610&field=name:string", "roads", "memory")
+    rng = np.random.default_rng(4)
+    spots = [(GT[0] + rng.uniform(0, 36) * cell, GT[3] - rng.uniform(0, 30) * cell)
+             for _ in range(60)] + [centre(r, c) for r in range(0, 30, 3) for c in range(1, 36, 4)]
+    for i, (x, y) in enumerate(spots):
+        f = QgsFeature(towns.fields())
+        f.setAttributes(["town {0}".format(i)])
+        f.setGeometry(QgsGeometry.fromPointXY(QgsPointXY(x, y)))
+        towns.dataProvider().addFeatures([f])
     road_rows = (5, 17, 26)
     for r in road_rows:
-        f = QgsFeature()
-        f.setGeometry(QgsGeometry.fromPolylineXY([QgsPointXY(*centre(r, c)) for c in range(36)]))
+        f = QgsFeature(roads.fields())
+        f.setAttributes(["row {0}".format(r)])
+        f.setGeometry(QgsGeometry.fromPolylineXY([QgsPointXY(*centre(r, 0)),
+                                                 QgsPointXY(*centre(r, 35))]))
         roads.dataProvider().addFeatures([f])
 
-    shifted = {}
-    for name, layer, marker in (("points", points, "plan-oblique-points"),
-                                ("lines", roads, "plan-oblique-lines")):
-        expression = readme_block(marker).replace("VE", repr(ve)).replace("ZMIN", repr(z_min))
-        draped = processing.run("native:setzfromraster", {
-            "INPUT": layer, "RASTER": path, "BAND": 1, "NODATA": 0, "SCALE": 1,
-            "OUTPUT": "memory:"})["OUTPUT"]
-        moved = processing.run("native:geometrybyexpression", {
-            "INPUT": draped, "OUTPUT_GEOMETRY": 1 if name == "lines" else 2,
-            "WITH_Z": False, "WITH_M": False, "EXPRESSION": expression,
-            "OUTPUT": "memory:"})["OUTPUT"]
-        shifted[name] = [[(v.x(), v.y()) for v in f.geometry().vertices()]
-                         for f in moved.getFeatures()]
+    algorithm, call = recipe_call()
+    placed = {}
+    for name, layer, hidden in (("towns", towns, 1), ("roads", roads, 0)):
+        params = dict(call, SKETCH=str(tmp_path / "po_layout.gpkg"), INPUT=layer,
+                      OUTPUT=str(tmp_path / f"{name}_placed.gpkg"), HIDDEN=hidden,
+                      LABEL_FIELD="name")
+        processing.run(algorithm, params)
+        placed[name] = [(f["name"], f["visible"], [(v.x(), v.y()) for v in f.geometry().vertices()])
+                        for f in QgsVectorLayer(params["OUTPUT"], name, "ogr").getFeatures()]
+    by_name = {name: pts for name, _, pts in placed["towns"]}
+    assert len(by_name) == len(spots)
+    for i, (x, y) in enumerate(spots):
+        (px, py), = by_name["town {0}".format(i)]
+        assert px == pytest.approx(x, abs=1e-6)
+        assert py == pytest.approx(y + ve * (bilinear(x, y) - z_min), abs=1e-6)
 
     # Every layout vertex at a cell centre, by (profile from the front, column).
     _, layout = features(tmp_path / "po_layout.gpkg")
@@ -486,25 +505,17 @@ def test_plan_oblique_recipe_lines_up_other_layers(run, write_dem, tmp_path):
                 drawn[(attrs["profile"], int(round(c)))] = y
     n_rows = z.shape[0]
     hits = 0
-    for (r, c), pts in zip(cells, shifted["points"]):
-        (x, y), = pts
-        mx, my = centre(r, c)
-        assert x == pytest.approx(mx)
-        assert y == pytest.approx(my + ve * (z[r, c] - z_min))
-        if (n_rows - 1 - r, c) in drawn:
-            assert drawn[(n_rows - 1 - r, c)] == pytest.approx(y)
-            hits += 1
-    assert hits >= 40, hits
-    # Each road's lifted vertices are its row's profile as drawn, wherever a stroke shows it.
-    hits = 0
-    for r, pts in zip(road_rows, shifted["lines"]):
-        assert len(pts) == 36
-        for c, (x, y) in enumerate(pts):
-            assert y == pytest.approx(centre(r, c)[1] + ve * (z[r, c] - z_min))
-            if (n_rows - 1 - r, c) in drawn:
-                assert drawn[(n_rows - 1 - r, c)] == pytest.approx(y)
+    for name, visible, pts in placed["roads"]:
+        r = int(name.split()[1])
+        assert visible
+        for x, y in pts:
+            c = (x - GT[0]) / cell - 0.5
+            assert y == pytest.approx(GT[3] - (r + 0.5) * cell + ve * (
+                bilinear(x, GT[3] - (r + 0.5) * cell) - z_min), abs=1e-6)
+            if abs(c - round(c)) < 1e-9 and (n_rows - 1 - r, int(round(c))) in drawn:
+                assert drawn[(n_rows - 1 - r, int(round(c)))] == pytest.approx(y, abs=1e-9)
                 hits += 1
-    assert hits >= 40, hits
+    assert hits >= 20, hits
 
 
 # ---------------------------------------------------------------- headless, real DEM

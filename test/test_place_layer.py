@@ -564,3 +564,20 @@ def test_placelayer_headless(qgis_process, dem, tmp_path, terrain_sketch_provide
     (attrs, g), = read(tmp_path / "placed.gpkg")
     assert attrs["name"] == "A" and attrs["visible"] in (0, 1)
     assert math.isfinite(g.GetX())
+
+
+@pytest.mark.parametrize("name, words", [
+    ("placelayer", {"SKETCH": "Sketch layout", "INPUT": "Layer to place", "DEM": "DEM",
+                    "ELEVATION": "Elevation", "HEIGHT_OFFSET": "Height offset",
+                    "HIDDEN": "Hidden parts", "LABEL_FIELD": "Label field",
+                    "OUTPUT": "Placed layer"}),
+    ("summits", {"INPUT": "Elevation model", "BAND": "Band", "Z_FACTOR": "Z factor",
+                 "MIN_PROMINENCE": "Minimum prominence", "OUTPUT": "Summits"})])
+def test_help_explains_every_parameter(terrain_sketch_provider, name, words):
+    alg = terrain_sketch_provider.algorithm(name)
+    text = alg.shortHelpString()
+    assert len(text) > 600 and "<h3>" in text
+    assert {p.name() for p in alg.parameterDefinitions()} == set(words)
+    for parameter in alg.parameterDefinitions():
+        assert parameter.description().startswith(words[parameter.name()])
+        assert "<b>" + words[parameter.name()] in text, parameter.name()

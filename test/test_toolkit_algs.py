@@ -130,7 +130,7 @@ HELP_WORDS = {
     "OUTPUT_LAYOUT": "Sketch layout", "OUTPUT": None, "EVERY_NTH": "Draw every n-th profile",
     "SHARES": "Shares of the cells", "OUTPUT_HTML": None, "OUTPUT_TABLE": None,
     "OUTPUT_LAYOUTS": "Sketches side by side", "LAYOUT": "Sketch layout",
-    "LAYERS": "Other layers", "WIDTH": "Page width", "HEIGHT": "Page height",
+    "LAYERS": "Other layers", "LAYERS_ABOVE": "Layers drawn above", "WIDTH": "Page width", "HEIGHT": "Page height",
     "MARGIN": "Margin", "DPI": "Resolution", "OUTPUT_PNG": "PNG file",
     "OUTPUT_SVG": "SVG file", "OUTPUT_PDF": "PDF file",
     "AZIMUTH": "Azimuth", "DEPTH_DETAIL": "Depth-dependent detail",
