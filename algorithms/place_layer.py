@@ -477,16 +477,16 @@ class PlaceLayer(TerrainSketchAlgorithm):
             view_record.describe(record), record["vertical_exaggeration"]))
         if kind == placement_styles.POINTS:
             feedback.pushInfo(self.tr(
-                "{0} of {1} points placed, {2} of them visible.").format(
+                "Points placed: {0} of {1}, {2} of them visible.").format(
                     report["placed"], report["points"], report["visible"]))
         feedback.pushInfo(self.tr(
-            "{0} of {1} features written; {2} hidden entirely{3}.").format(
+            "Features written: {0} of {1}; {2} hidden entirely{3}.").format(
                 report["written"], report["features"], report["hidden"],
                 self.tr(" (kept with visible = false)") if keep_hidden
                 else self.tr(" (dropped: HIDDEN 0)")))
         if report["dropped"] or report["cut"]:
             feedback.pushWarning(self.tr(
-                "{0} features dropped: they lie outside the DEM or over nodata (no elevation); "
+                "Features dropped: {0}, they lie outside the DEM or over nodata (no elevation); "
                 "{1} others lost parts there.").format(report["dropped"], report["cut"]))
         if report["written"] == 0:
             feedback.pushWarning(self.tr(

@@ -114,7 +114,7 @@ class Summits(TerrainSketchAlgorithm):
             feature.setGeometry(QgsGeometry.fromPointXY(QgsPointXY(x, y)))
             sink.addFeature(feature, QgsFeatureSink.Flag.FastInsert)
         feedback.pushInfo(self.tr(
-            "{0} summits at least {1:g} m prominent{2}.").format(
+            "Summits at least {1:g} m prominent: {0}{2}.").format(
                 found.rank.size, minimum,
                 self.tr("; the most prominent {0:g} m high, {1:g} m prominent").format(
                     found.elevation[0], found.prominence[0]) if found.rank.size else ""))

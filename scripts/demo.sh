@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # make demo: sketch matplotlib's Jacksboro fault sample DEM headless with qgis_process, from the
-# south and from the west, and render each layout to a PNG with QGIS's own map renderer.
+# south and from the west, and render each layout to a PNG with QGIS's own map renderer; then
+# place the DEM's summits and contours into both sketches.
 # Everything it writes goes under build/demo/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -74,6 +75,34 @@ sketch() {
 sketch 0 south
 sketch 1 west
 
+# Your map in the sketch (docs/placement.md): the DEM's summits and its 200 m contours placed
+# into both sketches, hidden parts cut by the terrain in front (the contours' kept, dashed),
+# the summits labelled with their elevation, and each drawn above its sketch to a PNG.
+echo "Placing summits and contours into both sketches (terrainsketch:summits, placelayer) ..."
+rm -f "$out/jacksboro_contours.gpkg"
+gdal_contour -q -i 200 -a elev "$out/jacksboro_fault_dem.tif" "$out/jacksboro_contours.gpkg"
+run_logged "$out/jacksboro_summits.log" terrainsketch:summits \
+    --INPUT="$out/jacksboro_fault_dem.tif" --BAND=1 --Z_FACTOR=1 --MIN_PROMINENCE=150 \
+    --OUTPUT="$out/jacksboro_summits.gpkg"
+grep -E "Summits at least" "$out/jacksboro_summits.log" | sed -E 's/^[0-9.]*//; s/^/    /'
+for name in south west; do
+    run_logged "$out/jacksboro_${name}_place_summits.log" terrainsketch:placelayer \
+        --SKETCH="$out/jacksboro_${name}_layout.gpkg" --INPUT="$out/jacksboro_summits.gpkg" \
+        --DEM= --ELEVATION=0 --HEIGHT_OFFSET=0 --HIDDEN=0 --LABEL_FIELD=elevation \
+        --OUTPUT="$out/jacksboro_${name}_summits.gpkg"
+    run_logged "$out/jacksboro_${name}_place_contours.log" terrainsketch:placelayer \
+        --SKETCH="$out/jacksboro_${name}_layout.gpkg" --INPUT="$out/jacksboro_contours.gpkg" \
+        --DEM= --ELEVATION=0 --HEIGHT_OFFSET=0 --HIDDEN=1 --LABEL_FIELD= \
+        --OUTPUT="$out/jacksboro_${name}_contours.gpkg"
+    grep -hE "Points placed|Features written" "$out/jacksboro_${name}_place_summits.log" \
+        "$out/jacksboro_${name}_place_contours.log" | sed -E 's/^[0-9.]*//; s/^/    '"$name"': /'
+    run_logged "$out/jacksboro_${name}_placed_export.log" terrainsketch:exportlayout \
+        --LAYOUT="$out/jacksboro_${name}_layout.gpkg" \
+        --LAYERS_ABOVE="$out/jacksboro_${name}_summits.gpkg" \
+        --LAYERS_ABOVE="$out/jacksboro_${name}_contours.gpkg" \
+        --WIDTH=297 --HEIGHT=150 --MARGIN=6 --DPI=200 --OUTPUT_PNG="$out/jacksboro_${name}_placed.png"
+done
+
 cat <<EOF
 
 Demo outputs, in $out:
@@ -84,6 +113,11 @@ Demo outputs, in $out:
   jacksboro_south_layout.gpkg        the sketch seen from the south, hidden lines removed (UTM)
   jacksboro_south.png                that layout drawn by QGIS with its saved style
   jacksboro_west_strokes.gpkg, jacksboro_west_layout.gpkg, jacksboro_west.png   the same from the west
+  jacksboro_summits.gpkg             its summits at least 150 m prominent (elevation, prominence, rank)
+  jacksboro_contours.gpkg            its 200 m contours (gdal_contour)
+  jacksboro_south_summits.gpkg, jacksboro_south_contours.gpkg   both placed into the south sketch
+  jacksboro_south_placed.png         the south sketch with its placed summits and contours
+  jacksboro_west_summits.gpkg, jacksboro_west_contours.gpkg, jacksboro_west_placed.png   the same from the west
   jacksboro_*.log                    what qgis_process reported (statistics per stroke type)
 Open the .gpkg files in QGIS: they come styled with the thesis's symbols, by stroke_type.
 EOF

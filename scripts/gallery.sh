@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # make gallery: the gallery's pictures (docs/gallery.md), made by the plugin itself from the demo's sample DEM
 # (matplotlib's Jacksboro fault DEM): sketches from the south and the west, the profile-line
-# baseline, and the tolerance guide's chart.  Work files go under build/gallery/, the pictures
+# baseline, the tolerance guide's chart, and summits and contours placed into sketches.  Work files go under build/gallery/, the pictures
 # into docs/gallery/.  Every step is a qgis_process call docs/gallery.md shows.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -74,6 +74,37 @@ run guide terrainsketch:toleranceguide --INPUT="$dem" --BAND=1 --METRIC=0 --Z_FA
     --OUTPUT_HTML="$work/tolerance_guide.html" --OUTPUT_TABLE="$work/tolerance_guide.csv"
 /usr/bin/python3 scripts/html_picture.py "$work/tolerance_guide.html" \
     "$pictures/tolerance_guide.png" 1000
+
+# Your map in the sketch (docs/placement.md): the DEM's summits (at least 150 m prominent) and
+# its 200 m contours (gdal_contour), placed into the sketch from the south and from azimuth
+# 225, the summits labelled with their elevation (hidden ones dropped), the contours' hidden
+# parts kept and drawn dashed.
+rm -f "$work/contours.gpkg"
+gdal_contour -q -i 200 -a elev "$dem" "$work/contours.gpkg"
+run summits terrainsketch:summits --INPUT="$dem" --BAND=1 --Z_FACTOR=1 --MIN_PROMINENCE=150 \
+    --OUTPUT="$work/summits.gpkg"
+run sketch_az225 terrainsketch:sketch --INPUT="$dem" --VIEW=4 --AZIMUTH=225 "${defaults[@]}" \
+    --OUTPUT_STROKES="$work/az225_strokes.gpkg" --OUTPUT_LAYOUT="$work/az225_layout.gpkg"
+for view in south az225; do
+    run "place_summits_$view" terrainsketch:placelayer --SKETCH="$work/${view}_layout.gpkg" \
+        --INPUT="$work/summits.gpkg" --DEM= --ELEVATION=0 --HEIGHT_OFFSET=0 --HIDDEN=0 \
+        --LABEL_FIELD=elevation --OUTPUT="$work/${view}_summits.gpkg"
+    run "place_contours_$view" terrainsketch:placelayer --SKETCH="$work/${view}_layout.gpkg" \
+        --INPUT="$work/contours.gpkg" --DEM= --ELEVATION=0 --HEIGHT_OFFSET=0 --HIDDEN=1 \
+        --LABEL_FIELD= --OUTPUT="$work/${view}_contours.gpkg"
+    run "export_placed_$view" terrainsketch:exportlayout --LAYOUT="$work/${view}_layout.gpkg" \
+        --LAYERS_ABOVE="$work/${view}_summits.gpkg" --LAYERS_ABOVE="$work/${view}_contours.gpkg" \
+        --WIDTH=240 --HEIGHT=100 --MARGIN=4 --DPI=150 --OUTPUT_PNG="$pictures/placed_$view.png"
+done
+# In colour, but few colours: an 8-bit palette without dithering keeps them small too.
+/usr/bin/python3 - "$pictures"/placed_south.png "$pictures"/placed_az225.png <<'PY'
+import sys
+from qgis.PyQt.QtCore import Qt
+from qgis.PyQt.QtGui import QImage
+flags = Qt.ImageConversionFlag.ThresholdDither | Qt.ImageConversionFlag.AvoidDither
+for path in sys.argv[1:]:
+    assert QImage(path).convertToFormat(QImage.Format.Format_Indexed8, flags).save(path), path
+PY
 
 # The drawings are black and grey on white: 8-bit grey PNGs keep them under 300 KB for git.
 /usr/bin/python3 - "$pictures"/sketch_south.png "$pictures"/sketch_west.png \

@@ -161,7 +161,7 @@ def test_points_each_view_against_the_truth(run, dem, tmp_path, view, az):
         if abs(margin - 1e-9 * truth.height) > 1e-6:
             assert bool(attrs["visible"]) == (margin <= 1e-9 * truth.height), (i, margin)
     assert dropped > 10
-    assert "{0} features dropped".format(dropped) in log.text()
+    assert "Features dropped: {0},".format(dropped) in log.text()
 
 
 @pytest.mark.parametrize("view, az", [(SOUTH, None), (EAST, None), (ANY, 225.0)],
@@ -342,7 +342,7 @@ def test_a_shapefile_layout_and_fields_kept(run, dem, tmp_path):
     assert all(g.GetGeometryName() == "MULTIPOINT" for _, g in features)
     # the third town's points lie in the nodata hole (cells 12..15 x 6..8): dropped
     assert "town2" not in {a["name"] for a, _ in features}
-    assert "1 features dropped" in log.text()
+    assert "Features dropped: 1," in log.text()
 
 
 # ------------------------------------------------------------------------------ bad input
