@@ -1,26 +1,31 @@
 """Other map layers placed into a sketch: the same projection, the same hidden-line rule (SPEC
 section 9).  Pure NumPy.
 
-The frame.  A *placement frame* knows where the view grid lies and how it is drawn:
+The frame.  A *placement frame* knows where the view grid lies and how it is drawn; these
+members are all ``place_points``, ``drape`` and ``place_lines`` use:
 
 * ``frame_of_map(x, y)``: the continuous view-grid position (u, v) of map points (the DEM's
   CRS): u along the profiles from the viewer's left, v across them from the front edge, in cell
-  units, cell k of profile d centred at (k + 0.5, d + 0.5);
-* ``ground(u, v, z_own, mode, offset)``: the elevation each position takes (the DEM's strict
-  bilinear value, the feature's own z, or the DEM's plus an offset) and whether it has one;
-* ``drawn_xy(u, v, z)``: where it is drawn, ``X = X0 + u * cell_along``,
-  ``Y = Y0 + v * separation + VE * height_scale * (z - z_min)`` (section 5's formula at the cell
-  centres, and exactly the arithmetic core.sketch draws them with);
-* ``drawn_y``: the view grid's drawn heights (D, K), as core.sketch computes them, which hide;
-  ``x_origin`` and ``x_scale``: X = x_origin + u * x_scale;
-* ``split(ua, va, ub, vb, ...)``: where segments cross the lattice of cell centres (u = k + 0.5,
-  v = d + 0.5: vertices of the placed line) and where validity may change (the DEM's extent,
-  and for a rotated grid the DEM's own lattice: cut points only).
+  units, cell k of profile d centred at (k + 0.5, d + 0.5), snapped onto the lattice lines
+  within SNAP;
+* ``split(xa, ya, xb, yb)``: where ground segments (map coordinates) cross the lattice of cell
+  centres, u = k + 0.5 and v = d + 0.5 (*hard*: vertices of the placed line), and lines where
+  validity may change (*soft*: the DEM's extent, and for a rotated grid the DEM's own lattice
+  near nodata: cut points only), as (segment, s along the ground segment, hard);
+* ``ground(u, v, z_own, mode, offset, need_z)``: the elevation each position takes (the DEM's
+  strict bilinear value, the feature's own z, or the DEM's plus an offset) and whether it has
+  one;
+* ``drawn_xy(u, v, z)``: where it is drawn; X must be affine in u (X = x_origin + u *
+  x_scale), for the oblique views ``X = X0 + u * cell_along``, ``Y = Y0 + v * separation + VE *
+  height_scale * (z - z_min)`` (section 5's formula at the cell centres, and exactly the
+  arithmetic core.sketch draws them with);
+* ``drawn_y`` (D, K), ``drawn_valid``: the view grid's drawn heights, which hide, as the sketch
+  computed them; ``height``: the drawing's height (for the tolerance).
 
 ``ObliqueFrame`` is the frame of the four sides and of any azimuth (the rotated grid of
 core.azimuth, recomputed from the DEM, not rated).  A panorama frame (core.panorama, SPEC
-section 10: rings and rays) provides the same members; ``place_points`` and ``place_lines``
-take either.
+section 10: rays as u, rings as v) provides the same members; lines are interpolated on the
+ground between crossings, so its ``split`` may solve for ring and ray crossings there.
 
 Visibility.  A placed point is hidden exactly when the upper outline, at its X, of the profiles
 strictly nearer (d + 0.5 < v) is drawn above its Y by more than ``TOLERANCE`` times the
@@ -232,12 +237,14 @@ class ObliqueFrame:
         r_hi = np.clip(np.floor(np.maximum(ra, rb) - 0.5) + 1, 0, n_rows - 1).astype(np.int64)
         return _bbox_count(self._invalid_integral, c_lo, c_hi, r_lo, r_hi) > 0
 
-    def split(self, ua, va, ub, vb):
-        """Crossings of segments (ua, va) -> (ub, vb) (arrays) with the lines that matter:
-        (segment index, s along the segment in (0, 1), hard) where hard crossings are the
-        lattice of cell centres (vertices of the placed line) and soft ones may only change
-        validity (the DEM's extent; for a rotated grid also the DEM's lattice of cell centres,
-        where bilinear weights and nodata change)."""
+    def split(self, xa, ya, xb, yb):
+        """Crossings of ground segments (xa, ya) -> (xb, yb) (map coordinates, arrays) with
+        the lines that matter: (segment index, s along the segment in (0, 1), hard) where hard
+        crossings are the lattice of cell centres (vertices of the placed line) and soft ones
+        may only change validity (the DEM's extent; for a rotated grid also the DEM's lattice
+        of cell centres, where bilinear weights and nodata change)."""
+        ua, va = self.frame_of_map(xa, ya)
+        ub, vb = self.frame_of_map(xb, yb)
         found = [_crossings(ua, ub, 0.5, True), _crossings(va, vb, 0.5, True)]
         ca, ra = self.dem_position(ua, va)
         cb, rb = self.dem_position(ub, vb)
@@ -551,14 +558,14 @@ def drape(frame, x, y, offsets, z_own=None, mode=DEM_SURFACE, offset=0.0):
     offsets = np.asarray(offsets, dtype=np.int64)
     n_parts = offsets.size - 1
     own = None if z_own is None else np.asarray(z_own, dtype=np.float64)
-    u, v = frame.frame_of_map(x, y)
     counts = np.diff(offsets)
     owner = np.repeat(np.arange(n_parts), counts)
     a = np.flatnonzero(owner[:-1] == owner[1:]) if x.size else np.zeros(0, np.int64)
     b = a + 1
-    seg, s, hard = frame.split(u[a], v[a], u[b], v[b])
+    seg, s, hard = frame.split(x[a], y[a], x[b], y[b])
     # Entries, ordered along each part: every segment's start vertex (s = 0), its crossings
-    # (0 < s < 1), and the part's last vertex.
+    # (0 < s < 1), and the part's last vertex.  Positions are interpolated on the ground (the
+    # segment is straight there) and then put into the frame, snapped onto the lattice.
     last = (offsets[1:] - 1)[counts > 0]
     e_from = np.concatenate((a, a[seg], last))
     e_to = np.concatenate((b, b[seg], last))
@@ -566,9 +573,9 @@ def drape(frame, x, y, offsets, z_own=None, mode=DEM_SURFACE, offset=0.0):
     e_hard = np.concatenate((np.ones(a.size, bool), hard, np.ones(last.size, bool)))
     order = np.lexsort((e_s, e_from))
     e_from, e_to, e_s, e_hard = e_from[order], e_to[order], e_s[order], e_hard[order]
-    eu = np.where(e_s == 0, u[e_from], u[e_from] + e_s * (u[e_to] - u[e_from]))
-    ev = np.where(e_s == 0, v[e_from], v[e_from] + e_s * (v[e_to] - v[e_from]))
-    eu, ev = _snap_half(eu), _snap_half(ev)
+    ex = np.where(e_s == 0, x[e_from], x[e_from] + e_s * (x[e_to] - x[e_from]))
+    ey = np.where(e_s == 0, y[e_from], y[e_from] + e_s * (y[e_to] - y[e_from]))
+    eu, ev = frame.frame_of_map(ex, ey)
     epart = owner[e_from] if e_from.size else np.zeros(0, np.int64)
     ez_own = None
     if own is not None:
@@ -581,15 +588,16 @@ def drape(frame, x, y, offsets, z_own=None, mode=DEM_SURFACE, offset=0.0):
     group = np.cumsum(keep) - 1
     ehard = np.zeros(int(keep.sum()), bool)
     np.logical_or.at(ehard, group, e_hard)
-    eu, ev, epart = eu[keep], ev[keep], epart[keep]
+    eu, ev, ex, ey, epart = eu[keep], ev[keep], ex[keep], ey[keep], epart[keep]
     ez_own = None if ez_own is None else ez_own[keep]
     ez, eok = frame.ground(eu, ev, ez_own, mode, offset)
     # Pieces between consecutive entries of a part: good when both ends and the middle have
     # an elevation (between crossings validity does not change inside a piece).
     piece = np.flatnonzero(epart[:-1] == epart[1:]) if eu.size else np.zeros(0, np.int64)
     mz_own = None if ez_own is None else 0.5 * (ez_own[piece] + ez_own[piece + 1])
-    _, mok = frame.ground(0.5 * (eu[piece] + eu[piece + 1]), 0.5 * (ev[piece] + ev[piece + 1]),
-                          mz_own, mode, offset, need_z=False)
+    mu, mv = frame.frame_of_map(0.5 * (ex[piece] + ex[piece + 1]),
+                                0.5 * (ey[piece] + ey[piece + 1]))
+    _, mok = frame.ground(mu, mv, mz_own, mode, offset, need_z=False)
     good = mok & eok[piece] & eok[piece + 1]
     cut = np.zeros(n_parts, bool)
     cut[epart[piece[~good]]] = True
