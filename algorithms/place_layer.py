@@ -34,7 +34,6 @@ from qgis.core import (
     QgsProcessingParameterRasterLayer,
     QgsProcessingParameterVectorLayer,
     QgsRasterLayer,
-    QgsRectangle,
     QgsWkbTypes,
 )
 
@@ -220,8 +219,8 @@ class PlaceLayer(TerrainSketchAlgorithm):
         transform = QgsCoordinateTransform(
             source.sourceCrs() if source.sourceCrs().isValid() else dem_layer.crs(),
             dem_layer.crs(), context.transformContext())
-        self._check_overlap(source, transform, dem_layer, record)
         features, geometries = self._read(source, transform, steps)
+        self._check_overlap(source, geometries, dem_layer)
         steps.setCurrentStep(2)
         self._check(steps)
 
@@ -335,21 +334,29 @@ class PlaceLayer(TerrainSketchAlgorithm):
                 "again.").format(dem_layer.source(), band))
         return dem, valid
 
-    def _check_overlap(self, source, transform, dem_layer, record):
-        """Refuse a layer that lies entirely off the DEM (another CRS, wrong coordinates)."""
+    def _check_overlap(self, source, geometries, dem_layer):
+        """Refuse a layer that lies entirely off the DEM (another CRS, wrong coordinates):
+        the bounding box of its vertices in the DEM's CRS misses the DEM's extent."""
         extent = dem_layer.extent()
-        try:
-            theirs = transform.transformBoundingBox(source.sourceExtent())
-        except QgsCsException:
-            theirs = QgsRectangle()
-        if theirs.isNull() or not theirs.isFinite() or not _touches(theirs, extent):
-            raise QgsProcessingException(self.tr(
-                "INPUT: '{0}' lies entirely outside the DEM of the sketch (its extent in the "
-                "DEM's CRS {1} is {2}; the DEM's is {3}). Check the layer's CRS, or place it "
-                "into a sketch of the DEM it lies on.").format(
-                    source.sourceName(), dem_layer.crs().authid() or "(none)",
-                    theirs.toString(3) if not theirs.isNull() else "(not computable)",
-                    extent.toString(3)))
+        boxes = [(c[:, 0].min(), c[:, 1].min(), c[:, 0].max(), c[:, 1].max())
+                 for parts in geometries for _, c in parts
+                 if c.size and np.isfinite(c[:, :2]).all()]
+        if boxes:
+            box = np.array(boxes)
+            x0, y0 = box[:, 0].min(), box[:, 1].min()
+            x1, y1 = box[:, 2].max(), box[:, 3].max()
+            if (x0 <= extent.xMaximum() and extent.xMinimum() <= x1
+                    and y0 <= extent.yMaximum() and extent.yMinimum() <= y1):
+                return
+            where = "{0:.3f},{1:.3f} : {2:.3f},{3:.3f}".format(x0, y0, x1, y1)
+        else:
+            where = self.tr("(not computable: the transformation failed)")
+        raise QgsProcessingException(self.tr(
+            "INPUT: '{0}' lies entirely outside the DEM of the sketch (its extent in the "
+            "DEM's CRS {1} is {2}; the DEM's is {3}). Check the layer's CRS, or place it "
+            "into a sketch of the DEM it lies on.").format(
+                source.sourceName(), dem_layer.crs().authid() or "(none)", where,
+                extent.toString(3)))
 
     def _read(self, source, transform, feedback):
         """Features and their parts [(kind, (N, 3) array)] in the DEM's CRS."""
@@ -501,11 +508,6 @@ def _geometry_type(name):
     from qgis.core import Qgis
 
     return getattr(Qgis.GeometryType, name)
-
-
-def _touches(a, b):
-    return (a.xMinimum() <= b.xMaximum() and b.xMinimum() <= a.xMaximum()
-            and a.yMinimum() <= b.yMaximum() and b.yMinimum() <= a.yMaximum())
 
 
 def _numbers(values):

@@ -5,6 +5,7 @@ plain blue, their hidden parts (when kept) dashed and lighter.  Both read the fi
 import os
 
 from qgis.core import (
+    Qgis,
     QgsLineSymbol,
     QgsMarkerSymbol,
     QgsPalLayerSettings,
@@ -78,16 +79,16 @@ def point_labels(field, visible_only=True, expression=False):
     settings = QgsPalLayerSettings()
     settings.fieldName = field
     settings.isExpression = expression
-    settings.placement = _enum(QgsPalLayerSettings, "OverPoint", "Placement.OverPoint")
-    settings.quadOffset = _enum(QgsPalLayerSettings, "QuadrantAbove",
-                                "QuadrantPosition.QuadrantAbove")
+    # Qgis.* enums from 3.26/3.30 (QGIS 4 has only those), the class's own before.
+    settings.placement = _enum(Qgis, "LabelPlacement.OverPoint") if hasattr(
+        Qgis, "LabelPlacement") else QgsPalLayerSettings.OverPoint
+    settings.quadOffset = _enum(Qgis, "LabelQuadrantPosition.Above") if hasattr(
+        Qgis, "LabelQuadrantPosition") else QgsPalLayerSettings.QuadrantAbove
     settings.yOffset = -0.6  # millimetres, upwards: clear of the marker
-    settings.offsetUnits = _enum(QgsUnitTypes, "RenderMillimeters",
-                                 "RenderUnit.RenderMillimeters")
+    settings.offsetUnits = _enum(Qgis, "RenderUnit.Millimeters") if hasattr(
+        Qgis, "RenderUnit") else QgsUnitTypes.RenderMillimeters
     if hasattr(settings, "placementSettings") and hasattr(settings.placementSettings(),
                                                           "setOverlapHandling"):
-        from qgis.core import Qgis
-
         placement = settings.placementSettings()
         placement.setOverlapHandling(Qgis.LabelOverlapHandling.AllowOverlapIfRequired)
         settings.setPlacementSettings(placement)
@@ -106,7 +107,7 @@ def point_labels(field, visible_only=True, expression=False):
     text.setBuffer(buffer)
     settings.setFormat(text)
     if visible_only:
-        show = _enum(QgsPalLayerSettings, "Show", "Property.Show")
+        show = _enum(QgsPalLayerSettings, "Property.Show", "Show")
         properties = settings.dataDefinedProperties()
         properties.setProperty(show, QgsProperty.fromExpression('"{0}"'.format(VISIBLE_FIELD)))
         settings.setDataDefinedProperties(properties)

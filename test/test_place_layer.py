@@ -139,7 +139,7 @@ def test_points_each_view_against_the_truth(run, dem, tmp_path, view, az):
     row = rng.uniform(-2, 38, 300)
     x, y = GT[0] + col * 30, GT[3] - row * 30
     layer = memory_layer("Point", "EPSG:32610", [
-        ("POINT ({0!r} {1!r})".format(a, b), "p{0}".format(i), i)
+        ("POINT ({0:.17g} {1:.17g})".format(a, b), "p{0}".format(i), i)
         for i, (a, b) in enumerate(zip(x, y))])
     log = Log()
     run("placelayer", place_params(layout, layer, tmp_path / "placed.gpkg"), log.feedback)
@@ -181,13 +181,13 @@ def test_lines_and_polygons_with_hidden_parts(run, dem, tmp_path, view, az):
     rng = np.random.default_rng(7)
     pts = [(GT[0] + c * 30, GT[3] - r * 30)
            for c, r in zip(rng.uniform(-3, 47, 12), rng.uniform(-3, 39, 12))]
-    line_a = "LINESTRING ({0})".format(", ".join("{0!r} {1!r}".format(*p) for p in pts[:6]))
+    line_a = "LINESTRING ({0})".format(", ".join("{0:.17g} {1:.17g}".format(*p) for p in pts[:6]))
     multi = "MULTILINESTRING (({0}), ({1}))".format(
-        ", ".join("{0!r} {1!r}".format(*p) for p in pts[6:9]),
-        ", ".join("{0!r} {1!r}".format(*p) for p in pts[9:]))
+        ", ".join("{0:.17g} {1:.17g}".format(*p) for p in pts[6:9]),
+        ", ".join("{0:.17g} {1:.17g}".format(*p) for p in pts[9:]))
     square = [(GT[0] + 5 * 30, GT[3] - 5 * 30), (GT[0] + 40 * 30, GT[3] - 5 * 30),
               (GT[0] + 40 * 30, GT[3] - 30 * 30), (GT[0] + 5 * 30, GT[3] - 30 * 30)]
-    ring = ", ".join("{0!r} {1!r}".format(*p) for p in square + square[:1])
+    ring = ", ".join("{0:.17g} {1:.17g}".format(*p) for p in square + square[:1])
     lines = memory_layer("MultiLineString", "EPSG:32610",
                          [(line_a, "a", 1), (multi, "b", 2)])
     polygons = memory_layer("Polygon", "EPSG:32610", [("POLYGON (({0}))".format(ring), "c", 3)])
@@ -264,7 +264,7 @@ def test_a_geographic_dem_and_layers_in_other_crss(run, shared_data, tmp_path):
     lon = gt[0] + rng.uniform(1, 59, 40) * gt[1]
     lat = gt[3] + rng.uniform(1, 49, 40) * gt[5]
     wgs = memory_layer("Point", "EPSG:4326", [
-        ("POINT ({0!r} {1!r})".format(a, b), "s", i) for i, (a, b) in enumerate(zip(lon, lat))])
+        ("POINT ({0:.17g} {1:.17g})".format(a, b), "s", i) for i, (a, b) in enumerate(zip(lon, lat))])
     run("placelayer", place_params(layout, wgs, tmp_path / "wgs.gpkg"))
     from qgis.core import (QgsCoordinateReferenceSystem, QgsCoordinateTransform, QgsPointXY,
                            QgsProject)
@@ -273,7 +273,7 @@ def test_a_geographic_dem_and_layers_in_other_crss(run, shared_data, tmp_path):
                                      QgsCoordinateReferenceSystem("EPSG:3857"),
                                      QgsProject.instance())
     merc = memory_layer("Point", "EPSG:3857", [
-        ("POINT ({0!r} {1!r})".format(p.x(), p.y()), "s", i) for i, p in
+        ("POINT ({0:.17g} {1:.17g})".format(p.x(), p.y()), "s", i) for i, p in
         enumerate(to_merc.transform(QgsPointXY(a, b)) for a, b in zip(lon, lat))])
     run("placelayer", place_params(layout, merc, tmp_path / "merc.gpkg"))
     a = {attrs["n"]: (g.GetX(), g.GetY(), attrs["visible"]) for attrs, g in read(
@@ -294,7 +294,7 @@ def test_own_z_and_offset(run, dem, tmp_path):
     layout = sketch_of(run, path, tmp_path / "layout.gpkg", SOUTH)
     x, y = GT[0] + 20.5 * 30, GT[3] - 20.5 * 30  # the centre of cell (20, 20)
     layer = memory_layer("PointZ", "EPSG:32610", [
-        ("POINT Z ({0!r} {1!r} {2!r})".format(x, y, float(z[20, 20]) + 50.0), "a", 1)])
+        ("POINT Z ({0:.17g} {1:.17g} {2:.17g})".format(x, y, float(z[20, 20]) + 50.0), "a", 1)])
     out = {}
     for mode, offset in ((0, 0.0), (1, 0.0), (2, 50.0)):
         run("placelayer", place_params(layout, layer, tmp_path / f"m{mode}.gpkg",
@@ -303,7 +303,7 @@ def test_own_z_and_offset(run, dem, tmp_path):
         out[mode] = g.GetY()
     assert out[1] == pytest.approx(out[0] + 3.0 * 50.0)
     assert out[2] == pytest.approx(out[1])
-    flat = memory_layer("Point", "EPSG:32610", [("POINT ({0!r} {1!r})".format(x, y), "a", 1)])
+    flat = memory_layer("Point", "EPSG:32610", [("POINT ({0:.17g} {1:.17g})".format(x, y), "a", 1)])
     from qgis.core import QgsProcessingException
 
     with pytest.raises(QgsProcessingException, match="ELEVATION 1.*needs a layer with z"):
