@@ -581,3 +581,82 @@ def test_help_explains_every_parameter(terrain_sketch_provider, name, words):
     for parameter in alg.parameterDefinitions():
         assert parameter.description().startswith(words[parameter.name()])
         assert "<b>" + words[parameter.name()] in text, parameter.name()
+
+
+@pytest.mark.parametrize("name, view, az, z_factor", [
+    ("msh_2_nad83.tif", SOUTH, None, 1.0), ("sanfranciscos.dem", ANY, 250.0, 0.3048),
+    ("bigtujunga_crop600.tif", WEST, None, 1.0)])
+def test_real_dems_summits_and_contours(run, shared_data, tmp_path, name, view, az, z_factor):
+    """Real DEMs (Mount St Helens; San Francisco in feet with a nodata collar, from azimuth
+    250; Big Tujunga from the west): their summits and contours placed, positions and
+    visibility as the truth computes them."""
+    import subprocess
+
+    from test_placement_core import distance_to_pieces, pieces
+
+    dem = shared_data / "real" / name
+    layout = tmp_path / "layout.gpkg"
+    params = th.sketch_params(dem, "TEMPORARY_OUTPUT", layout, Z_FACTOR=z_factor,
+                              VIEW=view if az is None else 4)
+    if az is not None:
+        params["AZIMUTH"] = az
+    run("sketch", params)
+    record = _record(layout)
+    ds = gdal.Open(str(dem))
+    band = ds.GetRasterBand(1)
+    raw = band.ReadAsArray().astype(float)
+    valid = np.ones(raw.shape, bool) if band.GetNoDataValue() is None else \
+        raw != band.GetNoDataValue()
+    gt = tuple(record["dem"]["geotransform"])
+    truth = with_cells(Truth(raw * z_factor, valid, gt, record["cell_width"],
+                             record["cell_height"], view, az, origin=tuple(record["origin"])),
+                       record["cell_width"], record["cell_height"])
+    run("summits", {"INPUT": str(dem), "BAND": 1, "Z_FACTOR": z_factor,
+                    "MIN_PROMINENCE": 30.0, "OUTPUT": str(tmp_path / "summits.gpkg")})
+    run("placelayer", place_params(layout, str(tmp_path / "summits.gpkg"),
+                                   tmp_path / "placed.gpkg", HIDDEN=1, LABEL_FIELD="rank"))
+    summits = {a["rank"]: g for a, g in read(tmp_path / "summits.gpkg")}
+    placed = read(tmp_path / "placed.gpkg")
+    assert len(placed) == len(summits) > 3
+    hidden = 0
+    for attrs, g in placed:
+        source = summits[attrs["rank"]]
+        u, v = truth.frame_of_map(source.GetX(), source.GetY())
+        X, Y = truth.drawn(u, v, truth.elevation(*truth.dem_pos(u, v)))
+        assert (g.GetX(), g.GetY()) == pytest.approx((X, Y), abs=1e-6)
+        margin = truth.outline(u, v) - Y
+        if abs(margin) > 1e-6 * truth.height:
+            assert bool(attrs["visible"]) == (margin <= 0), attrs
+        hidden += not attrs["visible"]
+    assert hidden, "a hidden summit"
+    # contours: every 7th, sampled in the middle of their draped pieces
+    subprocess.run(["gdal_contour", "-q", "-i", "100", "-a", "elev", str(dem),
+                    str(tmp_path / "contours.gpkg")], check=True)
+    run("placelayer", place_params(layout, str(tmp_path / "contours.gpkg"),
+                                   tmp_path / "placed_contours.gpkg", HIDDEN=1))
+    out = read(tmp_path / "placed_contours.gpkg")
+    by_fid = {}
+    for attrs, g in out:
+        by_fid.setdefault(attrs["source_fid"], []).append((bool(attrs["visible"]), g))
+    ds_c = ogr.Open(str(tmp_path / "contours.gpkg"))
+    layer_c = ds_c.GetLayer(0)
+    checked = 0
+    for f in layer_c:
+        if f.GetFID() % 7:
+            continue
+        pts = np.array(f.GetGeometryRef().GetPoints())[:, :2]
+        mine = by_fid.get(f.GetFID(), [])
+        vis = pieces([p for flag, g in mine if flag for p in line_parts(g)])
+        hid = pieces([p for flag, g in mine if not flag for p in line_parts(g)])
+        subs = truth.drape(pts[:, 0], pts[:, 1])[::max(1, len(pts) // 25)]
+        for (ua, va, Xa, Ya), (ub, vb, Xb, Yb) in subs:
+            u, v, X, Y = 0.5 * (ua + ub), 0.5 * (va + vb), 0.5 * (Xa + Xb), 0.5 * (Ya + Yb)
+            margin = truth.outline(u, v) - Y
+            if abs(margin) < 1e-6 * truth.height:
+                continue
+            target = vis if margin <= 0 else hid
+            assert distance_to_pieces(target, np.array([[X, Y]]), True)[0] < 1e-6
+            checked += 1
+        if checked > 400:
+            break
+    assert checked > 100

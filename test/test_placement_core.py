@@ -100,7 +100,7 @@ class Truth:
         total = 0.0
         for r, wr in ((r0, 1 - ty), (r0 + 1, ty)):
             for c, wc in ((c0, 1 - tx), (c0 + 1, tx)):
-                if wr * wc > 1e-12:
+                if wr * wc > 1e-9:  # positions within 1e-9 of a centre are on it
                     if not self.valid[r, c]:
                         return None
                     total += wr * wc * self.dem[r, c]
