@@ -75,6 +75,19 @@ def panorama_frame(record, dem, valid):
     return None if make is None else make(record, dem, valid)
 
 
+def place_points(frame, *args, **kwargs):
+    """core.placement.place_points, or the frame's own (a panorama places on the ground)."""
+    own = getattr(frame, "place_points", None)
+    return own(*args, **kwargs) if callable(own) else placement.place_points(frame, *args,
+                                                                             **kwargs)
+
+
+def place_lines(frame, *args, **kwargs):
+    own = getattr(frame, "place_lines", None)
+    return own(*args, **kwargs) if callable(own) else placement.place_lines(frame, *args,
+                                                                            **kwargs)
+
+
 def frame_for(record, dem, valid):
     """The placement frame of a record: oblique or panorama (None: not available)."""
     if record["kind"] == view_record.PANORAMA:
@@ -207,7 +220,12 @@ class PlaceLayer(TerrainSketchAlgorithm):
 
         dem_layer = self._dem_layer(parameters, context, record)
         dem, valid = self._dem(dem_layer, record, steps)
-        frame = frame_for(record, dem, valid)
+        try:
+            frame = frame_for(record, dem, valid)
+        except ValueError as error:  # the record and the DEM disagree (a panorama's checks)
+            raise QgsProcessingException(self.tr(
+                "SKETCH: the view of '{0}' cannot be rebuilt from its DEM: {1}").format(
+                    sketch_layer.name(), error)) from None
         if frame is None:
             raise QgsProcessingException(self.tr(
                 "SKETCH: '{0}' is a panorama layout; placing layers into a panorama needs the "
@@ -391,7 +409,7 @@ class PlaceLayer(TerrainSketchAlgorithm):
                 xyz.append(coords)
         owner = np.concatenate(owner) if owner else np.zeros(0, np.int64)
         xyz = np.concatenate(xyz) if xyz else np.zeros((0, 3))
-        done = placement.place_points(frame, xyz[:, 0], xyz[:, 1],
+        done = place_points(frame, xyz[:, 0], xyz[:, 1],
                                       xyz[:, 2] if mode == placement.OWN_Z else None, mode,
                                       offset)
         feedback.setProgress(50)
@@ -438,7 +456,7 @@ class PlaceLayer(TerrainSketchAlgorithm):
         part_owner = np.asarray(part_owner, dtype=np.int64)
         xyz = np.concatenate(coords) if coords else np.zeros((0, 3))
         offsets = np.concatenate(([0], np.cumsum(lengths))).astype(np.int64)
-        done = placement.place_lines(frame, xyz[:, 0], xyz[:, 1], offsets,
+        done = place_lines(frame, xyz[:, 0], xyz[:, 1], offsets,
                                      xyz[:, 2] if mode == placement.OWN_Z else None, mode,
                                      offset, keep_hidden)
         feedback.setProgress(60)
