@@ -222,7 +222,7 @@ class PlaceLayer(TerrainSketchAlgorithm):
         dem, valid = self._dem(dem_layer, record, steps)
         try:
             frame = frame_for(record, dem, valid)
-        except ValueError as error:  # the record and the DEM disagree (a panorama's checks)
+        except (ValueError, KeyError) as error:  # the record and the DEM disagree
             raise QgsProcessingException(self.tr(
                 "SKETCH: the view of '{0}' cannot be rebuilt from its DEM: {1}").format(
                     sketch_layer.name(), error)) from None

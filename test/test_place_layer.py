@@ -404,11 +404,17 @@ def test_bad_input_is_refused_by_name(run, dem, write_dem, tmp_path):
                          "count": 40}, refraction=0.13, earth_radius=6371000.0,
                   focal_length=34377.0)
     panorama.setCustomProperty("TERRAIN_SKETCH_VIEW", json.dumps(record))
-    from terrain_sketch.algorithms import place_layer
-
-    if place_layer.panorama_frame(record, None, None) is None:
+    try:
+        from terrain_sketch.core import panorama as core_panorama
+        can_place = hasattr(core_panorama, "placement_frame")
+    except ImportError:
+        can_place = False
+    if not can_place:
         with pytest.raises(QgsProcessingException, match="SKETCH: 'panorama layout' is a "
                                                          "panorama layout"):
+            run("placelayer", place_params(panorama, good, out))
+    else:  # this record was made up: its rays and rings do not come out of the DEM
+        with pytest.raises(QgsProcessingException, match="SKETCH"):
             run("placelayer", place_params(panorama, good, out))
     # a moved DEM: named, with what to do
     layout_moved = tmp_path / "moved.gpkg"
