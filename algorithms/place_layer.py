@@ -234,9 +234,13 @@ class PlaceLayer(TerrainSketchAlgorithm):
         steps.setCurrentStep(1)
         self._check(steps)
 
-        transform = QgsCoordinateTransform(
-            source.sourceCrs() if source.sourceCrs().isValid() else dem_layer.crs(),
-            dem_layer.crs(), context.transformContext())
+        if source.sourceCrs().isValid() and dem_layer.crs().isValid():
+            transform = QgsCoordinateTransform(source.sourceCrs(), dem_layer.crs(),
+                                               context.transformContext())
+        else:  # no CRS on one side: coordinates taken as they are
+            transform = QgsCoordinateTransform()
+            feedback.pushWarning(self.tr(
+                "INPUT or the DEM has no CRS: INPUT's coordinates are taken as the DEM's."))
         features, geometries = self._read(source, transform, steps)
         self._check_overlap(source, geometries, dem_layer)
         steps.setCurrentStep(2)

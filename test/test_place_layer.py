@@ -666,3 +666,20 @@ def test_real_dems_summits_and_contours(run, shared_data, tmp_path, name, view, 
         if checked > 400:
             break
     assert checked > 100
+
+
+def test_a_dem_without_crs(run, write_dem, tmp_path):
+    """No CRS on the DEM (nor on the layer): coordinates taken as the DEM's, with a warning."""
+    z = terrain(20, 25)
+    path = write_dem(tmp_path / "nocrs.tif", z, GT)
+    layout = sketch_of(run, path, tmp_path / "layout.gpkg", SOUTH)
+    layer = memory_layer("Point", "", [("POINT ({0} {1})".format(GT[0] + 10.5 * 30,
+                                                                 GT[3] - 12.5 * 30), "a", 1)])
+    log = Log()
+    run("placelayer", place_params(layout, layer, tmp_path / "placed.gpkg"), log.feedback)
+    (attrs, g), = read(tmp_path / "placed.gpkg")
+    record = _record(layout)
+    x0, y0 = record["origin"]
+    assert g.GetX() == pytest.approx(x0 + 10.5 * 30)
+    assert g.GetY() == pytest.approx(y0 + (20 - 12.5) * 6.0 + 3.0 * (z[12, 10] - z.min()))
+    assert "no CRS" in log.text()
