@@ -10,12 +10,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from qgis.core import (
+    Qgis,
     QgsCoordinateReferenceSystem,
     QgsCoordinateTransform,
     QgsPointXY,
     QgsProcessingException,
     QgsProcessingParameterBand,
     QgsProcessingParameterBoolean,
+    QgsProcessingParameterDefinition,
     QgsProcessingParameterEnum,
     QgsProcessingParameterNumber,
     QgsProcessingParameterRasterLayer,
@@ -39,6 +41,10 @@ DEPTH_DETAIL = "DEPTH_DETAIL"
 
 TYPE_LABELS = ("+parallel (silhouettes)", "+orthogonal (ridges and spurs)",
                "-orthogonal (valleys)", "-parallel (valleys behind silhouettes)")
+TYPE_MEANINGS = ("convex across the line of sight: the silhouettes of hills",
+                 "convex along the profile: ridges and spurs running towards the viewer",
+                 "concave along the profile: valleys",
+                 "concave across the line of sight: the ground behind a silhouette")
 METRIC_LABELS = ("Effective area (Visvalingam)", "Perpendicular distance (Visvalingam)",
                  "Douglas-Peucker offset")
 VIEW_LABELS = ("South", "West", "North", "East")
@@ -65,75 +71,154 @@ def extend_right_name(key):
     return "EXTEND_RIGHT_" + key
 
 
+# ---------------------------------------------------------------------------- dialog conventions
+# Every parameter gets a help text (the dialog's tooltip, `qgis_process help`), and those most
+# users leave alone the Advanced flag, so the dialog opens on what a first sketch needs.  New
+# algorithms use the same helpers: ``add(alg, definition, help, advanced=...)``.
+
+if hasattr(Qgis, "ProcessingParameterFlag"):  # QGIS >= 3.36 (and 4, where the old is gone)
+    ADVANCED_FLAG = Qgis.ProcessingParameterFlag.Advanced
+else:
+    ADVANCED_FLAG = QgsProcessingParameterDefinition.Flag.FlagAdvanced
+
+
+def with_help(definition, text):
+    """``definition`` with its help text (setHelp exists from QGIS 3.16); returns it."""
+    if hasattr(definition, "setHelp"):
+        definition.setHelp(text)
+    return definition
+
+
+def advanced(definition):
+    """``definition`` flagged Advanced (in the dialog's collapsed Advanced box); returns it."""
+    definition.setFlags(definition.flags() | ADVANCED_FLAG)
+    return definition
+
+
+def is_advanced(definition):
+    return bool(definition.flags() & ADVANCED_FLAG)
+
+
+def add(alg, definition, help_text, is_rarely_changed=False):
+    """Add ``definition`` to ``alg`` with its help, Advanced when ``is_rarely_changed``."""
+    with_help(definition, help_text)
+    if is_rarely_changed:
+        advanced(definition)
+    alg.addParameter(definition)
+    return definition
+
+
 # ---------------------------------------------------------------------------- definitions
+# The dialog shows parameters in this order, those flagged Advanced in a collapsed box after the
+# others.  A first sketch needs the DEM, band, z factor, view, the four types' draw toggles and
+# tolerances (with what they mean: "Tolerances as"), vertical exaggeration and separation;
+# the metric, a cached rating and the extensions are for the second look (thesis chapter 4
+# compares metrics; table 4.3 fixes the extensions).
 
 
 def add_dem_parameters(alg, metric=True, rating_input=True):
     """INPUT, BAND, METRIC, Z_FACTOR, RATING (in this order), as SPEC section 8 names them."""
-    alg.addParameter(QgsProcessingParameterRasterLayer(INPUT, tr("Elevation model (DEM)")))
-    alg.addParameter(QgsProcessingParameterBand(
-        BAND, tr("Band"), defaultValue=1, parentLayerParameterName=INPUT))
+    add(alg, QgsProcessingParameterRasterLayer(INPUT, tr("Elevation model (DEM)")), tr(
+        "The DEM: a raster layer in a projected CRS (metres or feet) or in geographic "
+        "coordinates (degrees)."))
+    add(alg, QgsProcessingParameterBand(
+        BAND, tr("Band"), defaultValue=1, parentLayerParameterName=INPUT),
+        tr("The band of the DEM that holds the elevations."))
     if metric:
-        alg.addParameter(QgsProcessingParameterEnum(
+        add(alg, QgsProcessingParameterEnum(
             METRIC, tr("Rating metric"), options=[tr(label) for label in METRIC_LABELS],
-            defaultValue=0))
-    alg.addParameter(QgsProcessingParameterNumber(
+            defaultValue=0), tr(
+            "How the importance of a cell on its profile is measured. Effective area "
+            "(Visvalingam, the thesis's choice, square metres) favours broad features; "
+            "perpendicular distance and Douglas-Peucker offset (metres) favour high, narrow "
+            "ones."), is_rarely_changed=True)
+    add(alg, QgsProcessingParameterNumber(
         Z_FACTOR, tr("Z factor (0.3048 for elevations in feet)"),
-        type=QgsProcessingParameterNumber.Type.Double, defaultValue=1.0, minValue=0.0))
+        type=QgsProcessingParameterNumber.Type.Double, defaultValue=1.0, minValue=0.0), tr(
+        "Multiplies the elevations to bring them to metres: 1 for metres, 0.3048 for feet."))
     if rating_input:
-        alg.addParameter(QgsProcessingParameterRasterLayer(
-            RATING, tr("Cell ratings from 'Rate cells' (optional)"), optional=True))
+        add(alg, QgsProcessingParameterRasterLayer(
+            RATING, tr("Cell ratings from 'Rate cells'"), optional=True), tr(
+            "Optional: the output of 'Rate cells' for this DEM, metric and z factor, so that "
+            "the slow rating runs once for many sketches. Empty: the DEM is rated now."),
+            is_rarely_changed=True)
 
 
 def add_view_parameter(alg):
-    alg.addParameter(QgsProcessingParameterEnum(
-        VIEW, tr("View from"), options=[tr(label) for label in VIEW_LABELS], defaultValue=0))
+    add(alg, QgsProcessingParameterEnum(
+        VIEW, tr("View from"), options=[tr(label) for label in VIEW_LABELS], defaultValue=0),
+        tr("The side of the DEM the viewer stands on. Seen from the south or north the rows are "
+           "drawn as profiles, from the west or east the columns; the nearest is profile 0."))
 
 
 def add_core_cell_parameters(alg, extensions=True, draw=True):
     """VIEW, TOLERANCE_MODE and per stroke type DRAW_T, TOL_T (and EXTEND_LEFT_T,
     EXTEND_RIGHT_T): the thesis's table 4.3 extensions and table 4.2 shares as defaults."""
     add_view_parameter(alg)
-    alg.addParameter(QgsProcessingParameterEnum(
+    add(alg, QgsProcessingParameterEnum(
         TOLERANCE_MODE, tr("Tolerances as"),
-        options=[tr("Share of the valid cells (%)"), tr("Rating value")], defaultValue=0))
+        options=[tr("Share of the valid cells (%)"), tr("Rating value")], defaultValue=0), tr(
+        "Share of the valid cells: each tolerance below is the per cent of the DEM's valid "
+        "cells that become core cells of its type, which carries over between DEMs. Rating "
+        "value: the tolerance is a rating (square metres for effective area, metres for the "
+        "distance metrics)."))
     options = [tr(label) for label in EXTENSION_LABELS]
     for i, key in enumerate(corecells.TYPE_KEYS):
         label = tr(TYPE_LABELS[i])
         if draw:
-            alg.addParameter(QgsProcessingParameterBoolean(
-                draw_name(key), tr("Draw {0}").format(label), defaultValue=True))
-        alg.addParameter(QgsProcessingParameterNumber(
+            add(alg, QgsProcessingParameterBoolean(
+                draw_name(key), tr("Draw {0}").format(label), defaultValue=True),
+                tr("Draw the {0} strokes ({1}); switch off to leave them out.").format(
+                    corecells.TYPES[i], tr(TYPE_MEANINGS[i])))
+        add(alg, QgsProcessingParameterNumber(
             tolerance_name(key), tr("Tolerance of {0}").format(label),
             type=QgsProcessingParameterNumber.Type.Double,
-            defaultValue=corecells.THESIS_SHARES[i], minValue=0.0))
+            defaultValue=corecells.THESIS_SHARES[i], minValue=0.0), tr(
+            "With 'Tolerances as' a share: the per cent of the valid cells that become {0} "
+            "core cells; as a rating value: the rating beyond which a cell is one. A smaller "
+            "share (a larger rating) keeps fewer, stronger features, so fewer strokes. "
+            "Default: the thesis's share, {1:g} %.").format(
+                corecells.TYPES[i], corecells.THESIS_SHARES[i]))
         if extensions:
-            alg.addParameter(QgsProcessingParameterEnum(
-                extend_left_name(key), tr("Extend {0} to the left").format(label),
-                options=options, defaultValue=sketch.THESIS_EXTEND_LEFT[i]))
-            alg.addParameter(QgsProcessingParameterEnum(
-                extend_right_name(key), tr("Extend {0} to the right").format(label),
-                options=options, defaultValue=sketch.THESIS_EXTEND_RIGHT[i]))
+            for name, side, default in (
+                    (extend_left_name(key), tr("left"), sketch.THESIS_EXTEND_LEFT[i]),
+                    (extend_right_name(key), tr("right"), sketch.THESIS_EXTEND_RIGHT[i])):
+                add(alg, QgsProcessingParameterEnum(
+                    name, tr("Extend {0} to the {1}").format(label, side), options=options,
+                    defaultValue=default), tr(
+                    "How far strings of {0} core cells are extended along the profile to the "
+                    "viewer's {1}: none; minimal, one cell (a short tick); full, up to the change "
+                    "of curvature (a long flowing line). Default: the thesis's (table 4.3), "
+                    "{2}.").format(corecells.TYPES[i], side,
+                                   tr(EXTENSION_LABELS[default]).split(" (")[0].lower()),
+                    is_rarely_changed=True)
 
 
 def add_layout_parameters(alg):
     """VERTICAL_EXAGGERATION and PROFILE_SEPARATION of the vertical-oblique layout."""
-    alg.addParameter(QgsProcessingParameterNumber(
+    add(alg, QgsProcessingParameterNumber(
         VERTICAL_EXAGGERATION, tr("Vertical exaggeration"),
-        type=QgsProcessingParameterNumber.Type.Double, defaultValue=3.0, minValue=0.0))
-    alg.addParameter(QgsProcessingParameterNumber(
+        type=QgsProcessingParameterNumber.Type.Double, defaultValue=3.0, minValue=0.0),
+        tr("Multiplies the heights in the drawing (the thesis: 3)."))
+    add(alg, QgsProcessingParameterNumber(
         PROFILE_SEPARATION, tr("Profile separation (map units, 0 = automatic)"),
-        type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0))
+        type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0), tr(
+        "The vertical offset between neighbouring profiles in the drawing, in map units; 0 "
+        "takes a fifth of the spacing between profiles. Equal to the cell size, the view from "
+        "the south lines up with the DEM as a plan-oblique map; small (the thesis: 2 m on "
+        "10 m cells) gives a landscape."))
 
 
 def add_depth_detail_parameter(alg):
     """DEPTH_DETAIL (beyond the thesis): it changes which cells are core cells, so the sketch
     and corecells share it.  Optional: runs that do not name it get the thesis's sketch."""
-    alg.addParameter(QgsProcessingParameterNumber(
-        DEPTH_DETAIL, tr("Depth-dependent detail: tolerance at the back is "
-                         "(1 + this) times the front's (0 = off)"),
+    add(alg, QgsProcessingParameterNumber(
+        DEPTH_DETAIL, tr("Depth-dependent detail (0 = off)"),
         type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0,
-        optional=True))
+        optional=True), tr(
+        "Tolerances rise with depth: at the back profile they are (1 + this) times the "
+        "front's, so distant profiles keep only their main features. 0 keeps the thesis's "
+        "constant tolerances."), is_rarely_changed=True)
 
 
 def read_depth_detail(alg, parameters, context):

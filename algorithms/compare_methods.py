@@ -111,13 +111,19 @@ class CompareMethods(TerrainSketchAlgorithm):
         common.add_dem_parameters(self, metric=False, rating_input=False)
         common.add_core_cell_parameters(self)
         common.add_layout_parameters(self)
-        self.addParameter(QgsProcessingParameterFileDestination(
-            self.OUTPUT_HTML, self.tr("Comparison report"), self.tr("HTML files (*.html)")))
-        self.addParameter(QgsProcessingParameterFeatureSink(
-            self.OUTPUT_TABLE, self.tr("Comparison table"), QgsProcessing.SourceType.TypeVector))
-        self.addParameter(QgsProcessingParameterFeatureSink(
+        common.add(self, QgsProcessingParameterFileDestination(
+            self.OUTPUT_HTML, self.tr("Comparison report"), self.tr("HTML files (*.html)")),
+            self.tr("An HTML page comparing the three rating metrics' core cells and "
+                    "strokes, with their sketches."))
+        common.add(self, QgsProcessingParameterFeatureSink(
+            self.OUTPUT_TABLE, self.tr("Comparison table"), QgsProcessing.SourceType.TypeVector),
+            self.tr("A table without geometry: per metric and type, the tolerance, core cells "
+                    "and strokes."))
+        common.add(self, QgsProcessingParameterFeatureSink(
             self.OUTPUT_LAYOUTS, self.tr("Sketches side by side"),
-            QgsProcessing.SourceType.TypeVectorLine, optional=True, createByDefault=False))
+            QgsProcessing.SourceType.TypeVectorLine, optional=True, createByDefault=False),
+            self.tr("Optional: the three metrics' sketch layouts side by side in one layer, "
+                    "tagged by the field metric."))
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         dem_parameters = common.read_dem_parameters(self, parameters, context, metric=0)

@@ -87,8 +87,10 @@ class CoreCells(TerrainSketchAlgorithm):
         common.add_dem_parameters(self)
         common.add_core_cell_parameters(self, extensions=False)
         common.add_depth_detail_parameter(self)
-        self.addParameter(QgsProcessingParameterFeatureSink(
-            self.OUTPUT, self.tr("Core cells"), QgsProcessing.SourceType.TypeVectorPoint))
+        common.add(self, QgsProcessingParameterFeatureSink(
+            self.OUTPUT, self.tr("Core cells"), QgsProcessing.SourceType.TypeVectorPoint),
+            self.tr("One point per core cell at the cell's centre on the map, tagged by "
+                    "stroke_type, with its rating and profile."))
         for i, key in enumerate(corecells.TYPE_KEYS):
             self.addOutput(QgsProcessingOutputNumber(
                 "N_CORE_" + key, self.tr("{0}: core cells").format(corecells.TYPES[i])))

@@ -31,6 +31,7 @@ from qgis.core import (
 )
 from qgis.PyQt.QtGui import QColor
 
+from . import common_parameters as common
 from . import styles
 from .base import TerrainSketchAlgorithm
 
@@ -108,28 +109,38 @@ class ExportLayout(TerrainSketchAlgorithm):
             "one empty to skip it, but give at least one.</p>")
 
     def initAlgorithm(self, config=None):  # noqa: N802
-        self.addParameter(QgsProcessingParameterVectorLayer(
-            self.LAYOUT, self.tr("Sketch layout"), [QgsProcessing.SourceType.TypeVectorLine]))
-        self.addParameter(QgsProcessingParameterMultipleLayers(
+        common.add(self, QgsProcessingParameterVectorLayer(
+            self.LAYOUT, self.tr("Sketch layout"), [QgsProcessing.SourceType.TypeVectorLine]),
+            self.tr("The line layer to print, normally the sketch's layout output; its extent "
+                    "sets what the page shows."))
+        common.add(self, QgsProcessingParameterMultipleLayers(
             self.LAYERS, self.tr("Other layers (drawn beneath the sketch)"),
-            QgsProcessing.SourceType.TypeMapLayer, optional=True))
-        for name, label, default, minimum in (
-                (self.WIDTH, "Page width (mm)", 297.0, 10.0),
-                (self.HEIGHT, "Page height (mm)", 210.0, 10.0),
-                (self.MARGIN, "Margin (mm)", 10.0, 0.0)):
-            self.addParameter(QgsProcessingParameterNumber(
+            QgsProcessing.SourceType.TypeMapLayer, optional=True),
+            self.tr("Optional: more layers in the layout's coordinates, drawn beneath the "
+                    "sketch (the profile lines, a second sketch)."))
+        for name, label, default, minimum, text in (
+                (self.WIDTH, "Page width (mm)", 297.0, 10.0, "The page's width in millimetres."),
+                (self.HEIGHT, "Page height (mm)", 210.0, 10.0,
+                 "The page's height in millimetres."),
+                (self.MARGIN, "Margin (mm)", 10.0, 0.0,
+                 "The white margin around the drawing, in millimetres.")):
+            common.add(self, QgsProcessingParameterNumber(
                 name, self.tr(label), type=QgsProcessingParameterNumber.Type.Double,
-                defaultValue=default, minValue=minimum))
-        self.addParameter(QgsProcessingParameterNumber(
+                defaultValue=default, minValue=minimum), self.tr(text))
+        common.add(self, QgsProcessingParameterNumber(
             self.DPI, self.tr("Resolution (dots per inch)"),
             type=QgsProcessingParameterNumber.Type.Integer, defaultValue=300, minValue=30,
-            maxValue=2400))
-        for name, label, filter_ in (
-                (self.OUTPUT_PNG, "PNG file", "PNG files (*.png)"),
-                (self.OUTPUT_SVG, "SVG file", "SVG files (*.svg)"),
-                (self.OUTPUT_PDF, "PDF file", "PDF files (*.pdf)")):
-            self.addParameter(QgsProcessingParameterFileDestination(
-                name, self.tr(label), self.tr(filter_), optional=True))
+            maxValue=2400), self.tr("Dots per inch of the PNG and of anything the PDF has to "
+                                    "rasterise."))
+        for name, label, filter_, text in (
+                (self.OUTPUT_PNG, "PNG file", "PNG files (*.png)", "A picture for the screen "
+                 "or a document; empty: no PNG."),
+                (self.OUTPUT_SVG, "SVG file", "SVG files (*.svg)", "Vectors to edit in an "
+                 "illustration program; empty: no SVG."),
+                (self.OUTPUT_PDF, "PDF file", "PDF files (*.pdf)", "Vectors for print; empty: "
+                 "no PDF.")):
+            common.add(self, QgsProcessingParameterFileDestination(
+                name, self.tr(label), self.tr(filter_), optional=True), self.tr(text))
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         sketch_layer = self.parameterAsVectorLayer(parameters, self.LAYOUT, context)

@@ -75,12 +75,16 @@ class Profiles(TerrainSketchAlgorithm):
     def initAlgorithm(self, config=None):  # noqa: N802
         common.add_dem_parameters(self, metric=False, rating_input=False)
         common.add_view_parameter(self)
-        self.addParameter(QgsProcessingParameterNumber(
+        common.add(self, QgsProcessingParameterNumber(
             self.EVERY_NTH, self.tr("Draw every n-th profile"),
-            type=QgsProcessingParameterNumber.Type.Integer, defaultValue=1, minValue=1))
+            type=QgsProcessingParameterNumber.Type.Integer, defaultValue=1, minValue=1),
+            self.tr("1 draws every row or column, 2 every other one (the thesis's figure 3.8), "
+                    "counting from the front; a profile left out hides nothing."))
         common.add_layout_parameters(self)
-        self.addParameter(QgsProcessingParameterFeatureSink(
-            self.OUTPUT, self.tr("Profile lines"), QgsProcessing.SourceType.TypeVectorLine))
+        common.add(self, QgsProcessingParameterFeatureSink(
+            self.OUTPUT, self.tr("Profile lines"), QgsProcessing.SourceType.TypeVectorLine),
+            self.tr("One line per visible part of a profile, in the sketch's layout "
+                    "coordinates, with the fields profile, first_cell and last_cell."))
         self.addOutput(QgsProcessingOutputNumber(self.N_PROFILES, self.tr("Profiles drawn")))
         self.addOutput(QgsProcessingOutputNumber(
             self.SEPARATION, self.tr("Profile separation used (map units)")))

@@ -25,6 +25,7 @@ from qgis.core import (
 
 from ..core import rating
 from ..core.errors import Cancelled
+from . import common_parameters as common
 from . import outputs, raster_input
 from .base import TerrainSketchAlgorithm
 from .raster_input import METRIC_KEYS
@@ -91,21 +92,33 @@ class RateCells(TerrainSketchAlgorithm):
             "latitude. The log says which spacing was used.</p>")
 
     def initAlgorithm(self, config=None):  # noqa: N802
-        self.addParameter(QgsProcessingParameterRasterLayer(
-            self.INPUT, self.tr("Elevation model (DEM)")))
-        self.addParameter(QgsProcessingParameterBand(
-            self.BAND, self.tr("Band"), defaultValue=1, parentLayerParameterName=self.INPUT))
-        self.addParameter(QgsProcessingParameterEnum(
+        common.add(self, QgsProcessingParameterRasterLayer(
+            self.INPUT, self.tr("Elevation model (DEM)")), self.tr(
+            "The DEM: a raster layer in a projected CRS (metres or feet) or in geographic "
+            "coordinates (degrees)."))
+        common.add(self, QgsProcessingParameterBand(
+            self.BAND, self.tr("Band"), defaultValue=1, parentLayerParameterName=self.INPUT),
+            self.tr("The band of the DEM that holds the elevations."))
+        common.add(self, QgsProcessingParameterEnum(
             self.METRIC, self.tr("Rating metric"),
             options=[self.tr("Effective area (Visvalingam)"),
                      self.tr("Perpendicular distance (Visvalingam)"),
                      self.tr("Douglas-Peucker offset")],
-            defaultValue=0))
-        self.addParameter(QgsProcessingParameterNumber(
+            defaultValue=0), self.tr(
+            "How the importance of a cell on its profile is measured. Effective area "
+            "(Visvalingam, the thesis's choice, square metres) favours broad features; "
+            "perpendicular distance and Douglas-Peucker offset (metres) favour high, narrow "
+            "ones."))
+        common.add(self, QgsProcessingParameterNumber(
             self.Z_FACTOR, self.tr("Z factor (0.3048 for elevations in feet)"),
-            type=QgsProcessingParameterNumber.Type.Double, defaultValue=1.0, minValue=0.0))
-        self.addParameter(QgsProcessingParameterRasterDestination(
-            self.OUTPUT, self.tr("Ratings")))
+            type=QgsProcessingParameterNumber.Type.Double, defaultValue=1.0, minValue=0.0),
+            self.tr("Multiplies the elevations to bring them to metres: 1 for metres, 0.3048 "
+                    "for feet."))
+        common.add(self, QgsProcessingParameterRasterDestination(
+            self.OUTPUT, self.tr("Ratings")), self.tr(
+            "A two-band GeoTIFF of 64-bit floats on the DEM's grid: band 1 the row rating, "
+            "band 2 the column rating, nodata where the DEM has nodata. Give it to the sketch "
+            "as 'Cell ratings' to rate once for many sketches."))
 
     # ------------------------------------------------------------------ processing
 

@@ -117,21 +117,34 @@ class Sketch(TerrainSketchAlgorithm):
         # Shared with corecells and the other tools, so names and defaults always agree.
         common.add_dem_parameters(self)
         common.add_core_cell_parameters(self)
-        self.addParameter(QgsProcessingParameterEnum(
+        common.add(self, QgsProcessingParameterEnum(
             self.SIMPLIFY_METHOD, self.tr("Simplify strokes with"),
             options=[self.tr("Visvalingam (area)"), self.tr("Douglas-Peucker (distance)")],
-            defaultValue=0))
-        self.addParameter(QgsProcessingParameterNumber(
+            defaultValue=0), self.tr(
+            "How the strokes' vertices are thinned when the simplification tolerance is above "
+            "0: Visvalingam (the tolerance is an area) or Douglas-Peucker (a distance)."),
+            is_rarely_changed=True)
+        common.add(self, QgsProcessingParameterNumber(
             self.SIMPLIFY_TOLERANCE, self.tr("Stroke simplification tolerance (0 = off)"),
-            type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0))
+            type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0),
+            self.tr("In layout units (square units for Visvalingam): thins the strokes' "
+                    "vertices for small drawings; strokes keep their ends and stay on their "
+                    "profiles. 0 keeps every vertex."), is_rarely_changed=True)
         common.add_layout_parameters(self)
-        self.addParameter(QgsProcessingParameterBoolean(
-            self.HORIZON, self.tr("Draw the horizon"), defaultValue=True))
-        self.addParameter(QgsProcessingParameterFeatureSink(
+        common.add(self, QgsProcessingParameterBoolean(
+            self.HORIZON, self.tr("Draw the horizon"), defaultValue=True),
+            self.tr("Adds the most distant profile, as far as it is visible."),
+            is_rarely_changed=True)
+        common.add(self, QgsProcessingParameterFeatureSink(
             self.OUTPUT_STROKES, self.tr("Strokes on the map"),
-            QgsProcessing.SourceType.TypeVectorLine))
-        self.addParameter(QgsProcessingParameterFeatureSink(
-            self.OUTPUT_LAYOUT, self.tr("Sketch layout"), QgsProcessing.SourceType.TypeVectorLine))
+            QgsProcessing.SourceType.TypeVectorLine), self.tr(
+            "The p-strokes along their rows or columns: 3-D lines in the DEM's CRS, tagged by "
+            "stroke_type."))
+        common.add(self, QgsProcessingParameterFeatureSink(
+            self.OUTPUT_LAYOUT, self.tr("Sketch layout"), QgsProcessing.SourceType.TypeVectorLine),
+            self.tr("The vertical-oblique drawing with hidden parts clipped away, in the DEM's "
+                    "CRS (a UTM zone for a geographic DEM). In QGIS it also gets a print "
+                    "layout of its own (Project > Layouts)."))
         for i, key in enumerate(corecells.TYPE_KEYS):
             for stat, what in STAT_NAMES:
                 self.addOutput(QgsProcessingOutputNumber(
@@ -140,22 +153,32 @@ class Sketch(TerrainSketchAlgorithm):
         # Beyond the thesis (issue 6).  Optional, so that runs and models that do not name
         # them keep working (qgis_process 3.22 rejects a missing non-optional parameter).
         view = self.parameterDefinition(self.VIEW)
-        view.setOptions(view.options() + [self.tr("Any direction (AZIMUTH)")])
-        self.addParameter(QgsProcessingParameterNumber(
-            self.AZIMUTH, self.tr("Azimuth of the viewer (degrees clockwise from north; "
-                                  "VIEW 'Any direction')"),
+        view.setOptions(view.options() + [self.tr("Any direction (Azimuth, in Advanced)")])
+        common.with_help(view, getattr(view, "help", str)() + " " + self.tr(
+            "Any direction: the viewer looks from the Azimuth (among the Advanced parameters); "
+            "the DEM is resampled across that line of sight and rated anew."))
+        common.add(self, QgsProcessingParameterNumber(
+            self.AZIMUTH, self.tr("Azimuth for 'Any direction' (degrees)"),
             type=QgsProcessingParameterNumber.Type.Double, defaultValue=180.0, minValue=0.0,
-            maxValue=360.0, optional=True))
-        self.addParameter(QgsProcessingParameterEnum(
+            maxValue=360.0, optional=True), self.tr(
+            "With View from 'Any direction': where the viewer looks from, in degrees "
+            "clockwise from north (180 from the south, 225 from the south-west)."),
+            is_rarely_changed=True)
+        common.add(self, QgsProcessingParameterEnum(
             self.DEPTH_CUEING, self.tr("Depth cueing (adds the field 'depth')"),
             options=[self.tr("Off"), self.tr("Lighter and thinner with distance"),
                      self.tr("Lighter with distance"), self.tr("Thinner with distance")],
-            defaultValue=0, optional=True))
+            defaultValue=0, optional=True), self.tr(
+            "Strokes lighter and/or thinner with distance: both outputs get a field depth (0 "
+            "at the front, 1 at the back) and a data-defined style reading it."),
+            is_rarely_changed=True)
         common.add_depth_detail_parameter(self)  # shared with corecells: it moves core cells
-        self.addParameter(QgsProcessingParameterEnum(
+        common.add(self, QgsProcessingParameterEnum(
             self.NEG_PARALLEL_SYMBOL, self.tr("Symbol of -parallel strokes"),
             options=[self.tr("Solid line"), self.tr("Short vertical ticks (appendix C.3)")],
-            defaultValue=0, optional=True))
+            defaultValue=0, optional=True), self.tr(
+            "A solid line, as the thesis's sketches, or rows of short vertical ticks (its "
+            "appendix C.3)."), is_rarely_changed=True)
 
     # ------------------------------------------------------------------ processing
 

@@ -90,13 +90,19 @@ class ToleranceGuide(TerrainSketchAlgorithm):
     def initAlgorithm(self, config=None):  # noqa: N802
         common.add_dem_parameters(self)
         common.add_view_parameter(self)
-        self.addParameter(QgsProcessingParameterString(
+        common.add(self, QgsProcessingParameterString(
             self.SHARES, self.tr("Shares of the cells (%) for the table"),
-            defaultValue=DEFAULT_SHARES))
-        self.addParameter(QgsProcessingParameterFileDestination(
-            self.OUTPUT_HTML, self.tr("Tolerance chart"), self.tr("HTML files (*.html)")))
-        self.addParameter(QgsProcessingParameterFeatureSink(
-            self.OUTPUT_TABLE, self.tr("Tolerance table"), QgsProcessing.SourceType.TypeVector))
+            defaultValue=DEFAULT_SHARES), self.tr(
+            "Comma-separated per cents of the valid cells; the table gives each type's "
+            "tolerance for each of them."))
+        common.add(self, QgsProcessingParameterFileDestination(
+            self.OUTPUT_HTML, self.tr("Tolerance chart"), self.tr("HTML files (*.html)")),
+            self.tr("An HTML page charting each type's tolerance against the share of core "
+                    "cells it selects."))
+        common.add(self, QgsProcessingParameterFeatureSink(
+            self.OUTPUT_TABLE, self.tr("Tolerance table"), QgsProcessing.SourceType.TypeVector),
+            self.tr("A table without geometry: for each type and share, the tolerance that "
+                    "selects it."))
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         dem_parameters = common.read_dem_parameters(self, parameters, context)
