@@ -271,6 +271,54 @@ class RotatedSketch:
     cached: bool  # the rating came from the cache
 
 
+@dataclass
+class RatedView:
+    """The rotated grid of one azimuth and its ratings: what a sketch from there starts from
+    (``sketch.SketchView`` of it with ``sketch_params``)."""
+    rotation: Rotation
+    grid: sketch.Grid  # the rotated grid, sketched as a view from its south
+    row_rating: np.ndarray
+    col_rating: np.ndarray
+    cached: bool  # the rating came from the cache
+
+    @staticmethod
+    def sketch_params(params):
+        """``params`` as the rotated grid is sketched: from its south, the horizon along its
+        back edge."""
+        return dataclasses.replace(params, view=views.SOUTH, horizon_back_edge=True)
+
+
+def rated_view(grid, dem, valid, azimuth, metric=rating.AREA, z_factor=1.0, progress=None,
+               cache=None, cache_key=None, kernel=None, rotation=None):
+    """The :class:`RatedView` from ``azimuth``: the DEM resampled onto the rotated grid and
+    rated (or its rating taken from ``cache``); arguments as ``sketch_rotated``'s."""
+    def report(fraction):
+        if progress is not None and progress(fraction) is False:
+            raise Cancelled()
+
+    rot = rotation or plan(grid.z.shape, grid.geotransform, grid.cell_width, grid.cell_height,
+                           azimuth)
+    key = None if cache is None or cache_key is None else (cache_key, rot.azimuth)
+    hit = cache.get(key) if key is not None else None
+    if hit is None:
+        z_raw, ok = resample(rot, dem, valid)
+        report(0.05 / 0.65)
+        metres = rot.cell_size / grid.height_scale  # rating spacing in metres
+        row_rating, col_rating = rating.rate_dem(
+            z_raw, ok, metric, metres, metres, z_factor,
+            None if progress is None else (lambda f: progress((0.05 + 0.6 * f) / 0.65)),
+            kernel=kernel)
+        for array in (z_raw, ok, row_rating, col_rating):
+            array.flags.writeable = False  # shared through the cache
+        if key is not None:
+            cache.put(key, (z_raw, ok, row_rating, col_rating))
+    else:
+        z_raw, ok, row_rating, col_rating = hit
+    report(1.0)
+    rgrid = rotated_grid(rot, np.where(ok, z_raw * z_factor, np.nan), grid)
+    return RatedView(rot, rgrid, row_rating, col_rating, hit is not None)
+
+
 def sketch_rotated(grid, dem, valid, params, azimuth, metric=rating.AREA, z_factor=1.0,
                    progress=None, cache=None, cache_key=None, kernel=None, rotation=None):
     """Sketch the DEM seen from ``azimuth`` through the rotated grid (see the module text).
@@ -285,30 +333,11 @@ def sketch_rotated(grid, dem, valid, params, azimuth, metric=rating.AREA, z_fact
     made it already.  Works at any azimuth, the four sides included (tests use that); callers
     sketch those with the cardinal views instead.
     """
-    def report(fraction):
-        if progress is not None and progress(fraction) is False:
-            raise Cancelled()
-
-    rot = rotation or plan(grid.z.shape, grid.geotransform, grid.cell_width, grid.cell_height,
-                           azimuth)
-    key = None if cache is None or cache_key is None else (cache_key, rot.azimuth)
-    hit = cache.get(key) if key is not None else None
-    if hit is None:
-        z_raw, ok = resample(rot, dem, valid)
-        report(0.05)
-        metres = rot.cell_size / grid.height_scale  # rating spacing in metres
-        row_rating, col_rating = rating.rate_dem(
-            z_raw, ok, metric, metres, metres, z_factor,
-            None if progress is None else (lambda f: progress(0.05 + 0.6 * f)), kernel=kernel)
-        for array in (z_raw, ok, row_rating, col_rating):
-            array.flags.writeable = False  # shared through the cache
-        if key is not None:
-            cache.put(key, (z_raw, ok, row_rating, col_rating))
-    else:
-        z_raw, ok, row_rating, col_rating = hit
-    report(0.65)
-    rgrid = rotated_grid(rot, np.where(ok, z_raw * z_factor, np.nan), grid)
-    rparams = dataclasses.replace(params, view=views.SOUTH, horizon_back_edge=True)
-    result = sketch.sketch(rgrid, row_rating, col_rating, rparams,
+    rated = rated_view(grid, dem, valid, azimuth, metric, z_factor,
+                       None if progress is None else (lambda f: progress(0.65 * f)),
+                       cache, cache_key, kernel, rotation)
+    result = sketch.sketch(rated.grid, rated.row_rating, rated.col_rating,
+                           RatedView.sketch_params(params),
                            None if progress is None else (lambda f: progress(0.65 + 0.35 * f)))
-    return RotatedSketch(result, rot, rgrid, row_rating, col_rating, hit is not None)
+    return RotatedSketch(result, rated.rotation, rated.grid, rated.row_rating,
+                         rated.col_rating, rated.cached)

@@ -102,117 +102,301 @@ def resolve_tolerances(orthogonal, parallel, params):
 
 
 def sketch(grid, row_rating, col_rating, params, progress=None):
-    """Sketch the DEM from one side.  progress(fraction) returning False cancels."""
-    def report(fraction):
-        if progress is not None and progress(fraction) is False:
-            raise Cancelled()
+    """Sketch the DEM from one side.  progress(fraction) returning False cancels.
 
-    view = params.view
-    z_view = views.to_view(grid.z, view)
-    orthogonal, parallel = views.orthogonal_and_parallel(row_rating, col_rating, view)
-    valid_view = np.isfinite(z_view)
-    n_valid = int(np.count_nonzero(valid_view))
-    rows = views.profiles_are_rows(view)
-    along = grid.cell_width if rows else grid.cell_height
-    across = grid.cell_height if rows else grid.cell_width
-    separation = params.separation if params.separation > 0 else across / 5.0
-    z_min = float(np.nanmin(grid.z)) if n_valid else 0.0
-    x0, y0 = grid.lower_left()
-    n_prof = z_view.shape[0]
-    drawn_y = (y0 + (np.arange(n_prof)[:, None] + 0.5) * separation
-               + params.vertical_exaggeration * grid.height_scale * (z_view - z_min))
-    profile_depth = depth.profile_depth(valid_view)
-    edge = None
-    if params.horizon and params.horizon_back_edge and n_prof:
-        # The back edge as one more, farthest profile: hidden by everything else, ties visible.
-        edge = _back_edge(valid_view)
-        edge_y = np.where(edge >= 0, drawn_y[np.maximum(edge, 0), np.arange(edge.size)], np.nan)
-        drawn_y = np.vstack((drawn_y, edge_y))
-        valid_view = np.vstack((valid_view, edge >= 0))
-    report(0.05)
-    # Hidden lines are the longest step on a big DEM: report (and cancel) within it.
-    t0, t1 = layout.visible_intervals(
-        drawn_y, valid_view,
-        progress=None if progress is None else lambda f: progress(0.05 + 0.25 * f))
-    report(0.3)
-
-    result = SketchResult(separation=separation, z_min=z_min)
-    tolerances = resolve_tolerances(orthogonal, parallel, params)
-    for i, name in enumerate(corecells.TYPES):
-        sign = corecells.SIGNS[i]
-        rating = parallel if corecells.USES_PARALLEL[i] else orthogonal
-        core = depth.core_mask(rating, sign, tolerances[i], profile_depth, params.depth_detail)
-        n_core = int(np.count_nonzero(core))
-        stats = TypeStats(name, bool(params.draw[i]), tolerances[i], n_core,
-                          100.0 * n_core / n_valid if n_valid else 0.0, 0, 0)
-        result.stats.append(stats)
-        if not params.draw[i]:
-            continue
-        found = strokes.find_strokes(rating, sign, core, params.extend_left[i],
-                                     params.extend_right[i])
-        stats.n_strokes = int(found["profile"].size)
-        stats.n_stroke_cells = int(found["n_cells"].sum())
-        result.strokes.extend(_strokes_of_type(
-            name, found, grid, view, z_view, drawn_y, t0, t1, params, along, x0,
-            depth=profile_depth))
-        report(0.3 + 0.15 * (i + 1))
-    has_cells = np.flatnonzero(valid_view.any(axis=1))
-    if edge is not None:
-        result.strokes.extend(_back_edge_horizon(grid, view, z_view, drawn_y, t0, t1, edge,
-                                                 params, along, x0))
-    elif params.horizon and has_cells.size:
-        # The most distant profile that has elevations (a nodata collar leaves the grid's
-        # last ones empty), one feature per run of valid cells, subject to hiding.
-        back = int(has_cells[-1])
-        line = valid_view[back]
-        run_first = np.flatnonzero(line & ~np.concatenate(([False], line[:-1])))
-        run_last = np.flatnonzero(line & ~np.concatenate((line[1:], [False])))
-        n_runs = run_first.size
-        horizon = {"profile": np.full(n_runs, back), "first_cell": run_first,
-                   "last_cell": run_last, "n_cells": run_last - run_first + 1,
-                   "n_core": np.zeros(n_runs, dtype=np.int64), "max_rating": np.zeros(n_runs)}
-        result.strokes.extend(_strokes_of_type(
-            HORIZON, horizon, grid, view, z_view, drawn_y, t0, t1, params, along, x0,
-            midpoints=False, depth=profile_depth))
-    report(1.0)
-    return result
+    The view stage (hidden lines, the longest step) reports up to 0.3, the strokes the rest."""
+    view = SketchView(grid, row_rating, col_rating, params,
+                      None if progress is None else (lambda f: progress(VIEW_SHARE * f)))
+    return view.result(params, None if progress is None else
+                       (lambda f: progress(VIEW_SHARE + (1.0 - VIEW_SHARE) * f)))
 
 
-def _strokes_of_type(name, found, grid, view, z_view, drawn_y, t0, t1, params, along, x0,
-                     midpoints=True, depth=None):
-    """Stroke objects for the p-strokes ``found`` of one type, geometry built for all at once.
+VIEW_SHARE = 0.3  # of a whole sketch's progress: the view stage
 
-    midpoints=False draws from the first to the last cell centre (the horizon); depth: of
-    every profile (core.depth), for the strokes' depth."""
-    profile, first, last = found["profile"], found["first_cell"], found["last_cell"]
-    if midpoints:
-        u, z, offsets = strokes.stroke_vertices_many(z_view, profile, first, last)
-    else:
-        counts = last - first + 1
-        offsets = np.concatenate(([0], np.cumsum(counts)))
-        owner = np.repeat(np.arange(first.size), counts)
-        cell = first[owner] + np.arange(owner.size) - offsets[owner]
-        u, z = cell + 0.5, z_view[profile[owner], cell]
-    owner = np.repeat(np.arange(first.size), np.diff(offsets))
-    xyz = _map_xyz(grid, view, profile[owner], u, z)
-    points, piece_offsets, piece_stroke = layout.visible_pieces_many(
-        drawn_y, t0, t1, profile, u[offsets[:-1]], u[offsets[1:] - 1])
-    points = np.column_stack((x0 + points[:, 0] * along, points[:, 1]))
-    # Pieces come in stroke order: stroke j owns pieces piece_first[j]:piece_first[j + 1].
-    piece_first = np.searchsorted(piece_stroke, np.arange(first.size + 1))
-    simplify = params.simplify_tolerance > 0
-    out = []
-    for j in range(first.size):
-        parts = [points[piece_offsets[p]:piece_offsets[p + 1]]
-                 for p in range(piece_first[j], piece_first[j + 1])]
-        if simplify:
-            parts = [layout.simplify_polyline(part, params.simplify_tolerance,
-                                              params.simplify_method) for part in parts]
-        out.append(Stroke(name, int(profile[j]), int(first[j]), int(last[j]),
-                          int(found["n_cells"][j]), int(found["n_core"][j]),
-                          float(found["max_rating"][j]), xyz[offsets[j]:offsets[j + 1]], parts,
-                          0.0 if depth is None else float(depth[profile[j]])))
-    return out
+
+def _report(progress, fraction):
+    if progress is not None and progress(fraction) is False:
+        raise Cancelled()
+
+
+@dataclass
+class TypeGeometry:
+    """The p-strokes of one type (or the horizon) and their visible pieces, unsimplified.
+
+    found: ``strokes.find_strokes``'s arrays; u, z, offsets: the strokes' vertices
+    (``strokes.stroke_vertices_many``); points (N, 2): the visible pieces in layout
+    coordinates, piece i being points[piece_offsets[i]:piece_offsets[i + 1]] of stroke
+    piece_stroke[i]."""
+    found: dict
+    u: np.ndarray
+    z: np.ndarray
+    offsets: np.ndarray
+    points: np.ndarray
+    piece_offsets: np.ndarray
+    piece_stroke: np.ndarray
+
+
+@dataclass
+class LayoutLines:
+    """What a preview draws of one stroke type: its visible pieces as flat arrays."""
+    stroke_type: str
+    points: np.ndarray  # (N, 2) layout coordinates
+    offsets: np.ndarray  # piece i is points[offsets[i]:offsets[i + 1]]
+    n_strokes: int
+
+
+class SketchView:
+    """A sketch's view stage: everything that depends on the DEM, its ratings and the view but
+    not on tolerances, draw toggles, extensions or simplification.
+
+    That is the view grids of elevations and ratings, the drawn heights, the hidden-line
+    intervals (``layout.visible_intervals``, a sketch's longest step), the profiles' depth and
+    the horizon.  Made once, it gives the sketch for any tolerances (``result``) or only what
+    a preview draws (``layout_lines``); the tolerance, the core cells and the strokes of each
+    type are kept for the values last asked, so a change of one type's tolerance redoes only
+    that type.  ``key(params)`` names what the stage depends on: a SketchView answers only
+    for parameters with its key (``matches``).  Not thread-safe: one caller at a time.
+    """
+
+    def __init__(self, grid, row_rating, col_rating, params, progress=None):
+        self.grid = grid
+        self.params_key = self.key(params)
+        view = self.view = params.view
+        self.z_view = views.to_view(grid.z, view)
+        self.orthogonal, self.parallel = views.orthogonal_and_parallel(
+            row_rating, col_rating, view)
+        valid_view = np.isfinite(self.z_view)
+        self.n_valid = int(np.count_nonzero(valid_view))
+        rows = views.profiles_are_rows(view)
+        self.along = grid.cell_width if rows else grid.cell_height
+        across = grid.cell_height if rows else grid.cell_width
+        self.separation = params.separation if params.separation > 0 else across / 5.0
+        self.z_min = float(np.nanmin(grid.z)) if self.n_valid else 0.0
+        self.x0, y0 = grid.lower_left()
+        n_prof = self.z_view.shape[0]
+        drawn_y = (y0 + (np.arange(n_prof)[:, None] + 0.5) * self.separation
+                   + params.vertical_exaggeration * grid.height_scale
+                   * (self.z_view - self.z_min))
+        self.profile_depth = depth.profile_depth(valid_view)
+        self.has_cells = np.flatnonzero(valid_view.any(axis=1))
+        self.edge = None
+        if params.horizon_back_edge and n_prof:
+            # The back edge as one more, farthest profile: hidden by everything else, ties
+            # visible.  Being the last row it changes no other row's visibility, so it is
+            # there whether or not a horizon is asked for.
+            self.edge = _back_edge(valid_view)
+            edge_y = np.where(self.edge >= 0,
+                              drawn_y[np.maximum(self.edge, 0), np.arange(self.edge.size)],
+                              np.nan)
+            drawn_y = np.vstack((drawn_y, edge_y))
+            valid_view = np.vstack((valid_view, self.edge >= 0))
+        self.drawn_y = drawn_y
+        _report(progress, 0.05 / VIEW_SHARE)
+        # Hidden lines are the longest step on a big DEM: report (and cancel) within it.
+        self.t0, self.t1 = layout.visible_intervals(
+            drawn_y, valid_view, progress=None if progress is None else
+            (lambda f: progress((0.05 + 0.25 * f) / VIEW_SHARE)))
+        self._tolerance = {}  # type index -> ((mode, value), tolerance)
+        self._core = {}  # type index -> ((tolerance, depth detail), core mask, n_core)
+        self._geometry = {}  # type index -> ((tolerance, depth detail, extensions), geometry)
+        self._horizon = None  # cardinal views: TypeGeometry of the horizon, made when asked
+        self._edge_strokes = None  # rotated grids: ((simplification), horizon strokes)
+        _report(progress, 1.0)
+
+    # ------------------------------------------------------------------ what the stage is for
+
+    @staticmethod
+    def key(params):
+        """What the view stage depends on, of the sketch's parameters."""
+        return (params.view, float(params.vertical_exaggeration), float(params.separation),
+                bool(params.horizon_back_edge))
+
+    def matches(self, params):
+        return self.key(params) == self.params_key
+
+    def _check(self, params):
+        if not self.matches(params):
+            raise ValueError("these parameters need another view stage: view, vertical "
+                             "exaggeration, separation or horizon differ")
+
+    # ------------------------------------------------------------------ per type, cached
+
+    def _rating(self, i):
+        return self.parallel if corecells.USES_PARALLEL[i] else self.orthogonal
+
+    def tolerance(self, i, params):
+        """The rating tolerance of type i (share mode: the one that selects the share)."""
+        asked = (int(params.tolerance_mode), float(params.tolerances[i]))
+        cached = self._tolerance.get(i)
+        if cached is None or cached[0] != asked:
+            mode, value = asked
+            if mode == SHARE:
+                value = corecells.tolerance_for_share(self._rating(i), corecells.SIGNS[i],
+                                                      value)
+            elif value < 0:
+                raise ValueError(f"tolerance of {corecells.TYPES[i]} must not be negative")
+            cached = self._tolerance[i] = (asked, value)
+        return cached[1]
+
+    def _core_cells(self, i, tolerance, params):
+        asked = (tolerance, float(params.depth_detail))
+        cached = self._core.get(i)
+        if cached is None or cached[0] != asked:
+            core = depth.core_mask(self._rating(i), corecells.SIGNS[i], tolerance,
+                                   self.profile_depth, params.depth_detail)
+            cached = self._core[i] = (asked, core, int(np.count_nonzero(core)))
+        return cached[1], cached[2]
+
+    def type_stats(self, i, params):
+        """TypeStats of type i, its strokes counted only when it is drawn."""
+        tolerance = self.tolerance(i, params)
+        _, n_core = self._core_cells(i, tolerance, params)
+        stats = TypeStats(corecells.TYPES[i], bool(params.draw[i]), tolerance, n_core,
+                          100.0 * n_core / self.n_valid if self.n_valid else 0.0, 0, 0)
+        if stats.drawn:
+            found = self.type_geometry(i, params).found
+            stats.n_strokes = int(found["profile"].size)
+            stats.n_stroke_cells = int(found["n_cells"].sum())
+        return stats
+
+    def type_geometry(self, i, params):
+        """TypeGeometry of the p-strokes of type i (drawn or not)."""
+        tolerance = self.tolerance(i, params)
+        asked = (tolerance, float(params.depth_detail), int(params.extend_left[i]),
+                 int(params.extend_right[i]))
+        cached = self._geometry.get(i)
+        if cached is None or cached[0] != asked:
+            core, _ = self._core_cells(i, tolerance, params)
+            found = strokes.find_strokes(self._rating(i), corecells.SIGNS[i], core,
+                                         params.extend_left[i], params.extend_right[i])
+            cached = self._geometry[i] = (asked, self._pieces(found, midpoints=True))
+        return cached[1]
+
+    def horizon_geometry(self):
+        """TypeGeometry of the horizon of a cardinal view: the most distant profile that has
+        elevations (a nodata collar leaves the grid's last ones empty), one stroke per run of
+        valid cells, subject to hiding.  None when no profile has elevations."""
+        if self._horizon is None and self.has_cells.size:
+            back = int(self.has_cells[-1])
+            line = np.isfinite(self.z_view[back])
+            run_first = np.flatnonzero(line & ~np.concatenate(([False], line[:-1])))
+            run_last = np.flatnonzero(line & ~np.concatenate((line[1:], [False])))
+            n_runs = run_first.size
+            found = {"profile": np.full(n_runs, back), "first_cell": run_first,
+                     "last_cell": run_last, "n_cells": run_last - run_first + 1,
+                     "n_core": np.zeros(n_runs, dtype=np.int64), "max_rating": np.zeros(n_runs)}
+            self._horizon = self._pieces(found, midpoints=False)
+        return self._horizon
+
+    def _pieces(self, found, midpoints):
+        """TypeGeometry of the strokes ``found``, geometry built for all at once.
+        midpoints=False draws from the first to the last cell centre (the horizon)."""
+        profile, first, last = found["profile"], found["first_cell"], found["last_cell"]
+        if midpoints:
+            u, z, offsets = strokes.stroke_vertices_many(self.z_view, profile, first, last)
+        else:
+            counts = last - first + 1
+            offsets = np.concatenate(([0], np.cumsum(counts)))
+            owner = np.repeat(np.arange(first.size), counts)
+            cell = first[owner] + np.arange(owner.size) - offsets[owner]
+            u, z = cell + 0.5, self.z_view[profile[owner], cell]
+        points, piece_offsets, piece_stroke = layout.visible_pieces_many(
+            self.drawn_y, self.t0, self.t1, profile, u[offsets[:-1]], u[offsets[1:] - 1])
+        points = np.column_stack((self.x0 + points[:, 0] * self.along, points[:, 1]))
+        return TypeGeometry(found, u, z, offsets, points, piece_offsets, piece_stroke)
+
+    def _edge_horizon(self, params):
+        asked = (int(params.simplify_method), float(params.simplify_tolerance))
+        if self._edge_strokes is None or self._edge_strokes[0] != asked:
+            self._edge_strokes = (asked, _back_edge_horizon(
+                self.grid, self.view, self.z_view, self.drawn_y, self.t0, self.t1, self.edge,
+                params, self.along, self.x0))
+        return self._edge_strokes[1]
+
+    # ------------------------------------------------------------------ results
+
+    def result(self, params, progress=None):
+        """The SketchResult of ``params`` (as ``sketch`` returns it); progress(fraction)
+        returning False cancels."""
+        self._check(params)
+        result = SketchResult(separation=self.separation, z_min=self.z_min)
+        for i, name in enumerate(corecells.TYPES):
+            stats = self.type_stats(i, params)
+            result.stats.append(stats)
+            if stats.drawn:
+                result.strokes.extend(self._strokes(name, self.type_geometry(i, params),
+                                                    params))
+                _report(progress, (i + 1) * 0.15 / (1.0 - VIEW_SHARE))
+        if params.horizon:
+            if self.edge is not None:
+                result.strokes.extend(self._edge_horizon(params))
+            else:
+                horizon = self.horizon_geometry()
+                if horizon is not None:
+                    result.strokes.extend(self._strokes(HORIZON, horizon, params))
+        _report(progress, 1.0)
+        return result
+
+    def layout_lines(self, params):
+        """What a preview draws: a LayoutLines per drawn type (in the thesis's order), then the
+        horizon, as ``result`` would give their layout parts but without making Stroke
+        objects (simplified only when params ask for it)."""
+        self._check(params)
+        out = []
+        for i, name in enumerate(corecells.TYPES):
+            if params.draw[i]:
+                geometry = self.type_geometry(i, params)
+                out.append(self._lines(name, geometry.points, geometry.piece_offsets,
+                                       geometry.found["profile"].size, params))
+        if params.horizon:
+            if self.edge is not None:
+                parts = [p for s in self._edge_horizon(params) for p in s.layout_parts]
+                lengths = [len(p) for p in parts]
+                out.append(LayoutLines(
+                    HORIZON, np.concatenate(parts) if parts else np.zeros((0, 2)),
+                    np.concatenate(([0], np.cumsum(lengths))).astype(np.int64),
+                    len(self._edge_horizon(params))))
+            else:
+                horizon = self.horizon_geometry()
+                if horizon is not None:
+                    out.append(self._lines(HORIZON, horizon.points, horizon.piece_offsets,
+                                           horizon.found["profile"].size, params))
+        return out
+
+    @staticmethod
+    def _lines(name, points, offsets, n_strokes, params):
+        if params.simplify_tolerance > 0:
+            parts = [layout.simplify_polyline(points[a:b], params.simplify_tolerance,
+                                              params.simplify_method)
+                     for a, b in zip(offsets[:-1], offsets[1:])]
+            lengths = [len(p) for p in parts]
+            points = np.concatenate(parts) if parts else np.zeros((0, 2))
+            offsets = np.concatenate(([0], np.cumsum(lengths))).astype(np.int64)
+        return LayoutLines(name, points, offsets, int(n_strokes))
+
+    def _strokes(self, name, geometry, params):
+        """Stroke objects of one type from its TypeGeometry."""
+        found, offsets = geometry.found, geometry.offsets
+        profile, first, last = found["profile"], found["first_cell"], found["last_cell"]
+        owner = np.repeat(np.arange(first.size), np.diff(offsets))
+        xyz = _map_xyz(self.grid, self.view, profile[owner], geometry.u, geometry.z)
+        points, piece_offsets = geometry.points, geometry.piece_offsets
+        # Pieces come in stroke order: stroke j owns pieces piece_first[j]:piece_first[j + 1].
+        piece_first = np.searchsorted(geometry.piece_stroke, np.arange(first.size + 1))
+        simplify = params.simplify_tolerance > 0
+        depth_of = self.profile_depth
+        out = []
+        for j in range(first.size):
+            parts = [points[piece_offsets[p]:piece_offsets[p + 1]]
+                     for p in range(piece_first[j], piece_first[j + 1])]
+            if simplify:
+                parts = [layout.simplify_polyline(part, params.simplify_tolerance,
+                                                  params.simplify_method) for part in parts]
+            out.append(Stroke(name, int(profile[j]), int(first[j]), int(last[j]),
+                              int(found["n_cells"][j]), int(found["n_core"][j]),
+                              float(found["max_rating"][j]), xyz[offsets[j]:offsets[j + 1]],
+                              parts, float(depth_of[profile[j]])))
+        return out
 
 
 def _map_xyz(grid, view, d, u, z):
