@@ -26,9 +26,9 @@ from qgis.core import (
     QgsWkbTypes,
 )
 
-from ..core import azimuth, corecells, rating, sketch, views
+from ..core import corecells, rating, sketch, views
 from ..core.errors import Cancelled
-from . import any_direction, raster_input, style_variants, styles
+from . import any_direction, raster_input, sketch_parameters, style_variants, styles
 from . import common_parameters as common
 from .base import TerrainSketchAlgorithm
 from .compat import FIELD_DOUBLE, FIELD_INT, FIELD_STRING
@@ -298,47 +298,17 @@ class Sketch(TerrainSketchAlgorithm):
     # ------------------------------------------------------------------ helpers
 
     def _sketch_params(self, parameters, context):
-        choices = common.read_core_cell_choices(self, parameters, context)
-        vertical_exaggeration, separation, simplify_tolerance = common.read_non_negative(
-            self, parameters, context, self.VERTICAL_EXAGGERATION, self.PROFILE_SEPARATION,
-            self.SIMPLIFY_TOLERANCE)
-        return choices.sketch_params(
-            vertical_exaggeration=vertical_exaggeration, separation=separation,
-            horizon=self.parameterAsBoolean(parameters, self.HORIZON, context),
-            simplify_method=self.parameterAsEnum(parameters, self.SIMPLIFY_METHOD, context),
-            simplify_tolerance=simplify_tolerance)
+        # One reader for the algorithm and the sketch designer (sketch_parameters).
+        self._settings = sketch_parameters.read(self, parameters, context)
+        return self._settings.params
 
     def _beyond_the_thesis(self, parameters, context, params):
         """Issue 6's parameters: (azimuth of a rotated view or None, depth cueing option);
-        sets params' view for a cardinal azimuth and its depth-dependent detail, and the
-        outputs' style."""
-        params.depth_detail = common.read_depth_detail(self, parameters, context)
-        return (self._view_direction(parameters, context, params),
-                self._style_options(parameters, context))
-
-    def _optional_double(self, parameters, name, context, default):
-        if parameters.get(name) is None:
-            return default
-        return self.parameterAsDouble(parameters, name, context)
-
-    def _view_direction(self, parameters, context, params):
-        """The azimuth of a rotated view, or None for the four sides (a cardinal AZIMUTH with
-        VIEW 4 becomes that side's view: no resampling, and RATING applies)."""
-        self._view_text = ""
-        if params.view != self.ANY_DIRECTION:
-            return None
-        value = self._optional_double(parameters, self.AZIMUTH, context, 180.0)
-        if not (math.isfinite(value) and 0.0 <= value <= 360.0):
-            raise QgsProcessingException(self.tr(
-                "AZIMUTH must be between 0 and 360 degrees (clockwise from north, the direction "
-                "the viewer looks from), not {0}.").format(value))
-        side = azimuth.cardinal_view(value)
-        if side is not None:
-            params.view = side
-            return None
-        self._view_text = self.tr("View from azimuth {0:g} degrees").format(value)
-        params.view = views.SOUTH  # of the rotated grid
-        return azimuth.normalise(value)
+        sets the outputs' style and the view's text for the log."""
+        azimuth_deg = self._settings.azimuth
+        self._view_text = "" if azimuth_deg is None else self.tr(
+            "View from azimuth {0:g} degrees").format(azimuth_deg)
+        return azimuth_deg, self._style_options(parameters, context)
 
     def _style_options(self, parameters, context):
         cueing = (self.parameterAsEnum(parameters, self.DEPTH_CUEING, context)
