@@ -30,6 +30,7 @@ from ..core import corecells, rating, sketch, views
 from ..core.errors import Cancelled
 from . import any_direction, raster_input, sketch_parameters, style_variants, styles
 from . import common_parameters as common
+from ..gui import results
 from .base import TerrainSketchAlgorithm
 from .compat import FIELD_DOUBLE, FIELD_INT, FIELD_STRING
 from .common_parameters import TYPE_LABELS  # noqa: F401  (kept importable from here)
@@ -74,6 +75,7 @@ class Sketch(TerrainSketchAlgorithm):
         self._dest_ids = []
         self._renderer_for = styles.sketch_renderer_for
         self._view_text = ""
+        self._desktop_names = ("", "")
 
     def name(self):
         return "sketch"
@@ -196,6 +198,7 @@ class Sketch(TerrainSketchAlgorithm):
                         "metres, 0.3048 for feet).").format(z_factor))
         params = self._sketch_params(parameters, context)
         rotated, cueing = self._beyond_the_thesis(parameters, context, params)
+        self._desktop_names = results.sketch_names(dem_layer.name(), self._settings.view_name())
 
         dem, valid, info, row_spacing, col_spacing = raster_input.prepare_dem(
             dem_layer, band, z_factor, feedback)
@@ -293,6 +296,10 @@ class Sketch(TerrainSketchAlgorithm):
 
     def postProcessAlgorithm(self, context, feedback):  # noqa: N802
         styles.style_outputs(self._dest_ids, context, feedback, self._renderer_for)
+        # In the desktop: one layer group and a print layout (nothing happens headless).
+        strokes_id, layout_id = self._dest_ids
+        results.present(context, layout_id, [layout_id, strokes_id], *self._desktop_names,
+                        feedback=feedback)
         return {}
 
     # ------------------------------------------------------------------ helpers

@@ -1,0 +1,85 @@
+"""The algorithms' dialogs follow QGIS's conventions (issue 12, item 2): every parameter of every
+algorithm the provider offers has help (new algorithms are checked too), labels short enough for
+a 900 px dialog, the sketch dialog opens on what a first sketch needs and keeps the rest under
+Advanced."""
+import pytest
+
+# What a first sketch needs (the issue's list, with "Tolerances as", which says what the
+# tolerance numbers mean); everything else of the sketch is Advanced.
+SKETCH_FIRST = ["INPUT", "BAND", "Z_FACTOR", "VIEW", "TOLERANCE_MODE",
+                "DRAW_POS_PARALLEL", "TOL_POS_PARALLEL", "DRAW_POS_ORTHOGONAL",
+                "TOL_POS_ORTHOGONAL", "DRAW_NEG_ORTHOGONAL", "TOL_NEG_ORTHOGONAL",
+                "DRAW_NEG_PARALLEL", "TOL_NEG_PARALLEL", "VERTICAL_EXAGGERATION",
+                "PROFILE_SEPARATION"]
+# The dialog shows a label over each field; at 900 px wide its panel is about 590 px, some 85
+# characters of the dialog's font; a label does not wrap, so a longer one makes the whole panel
+# scroll sideways (measured on QGIS 3.22 under xvfb, scripts/desktop_screenshots.py).
+LONGEST_LABEL = 64
+
+
+def _algorithms(provider):
+    algorithms = provider.algorithms()
+    assert len(algorithms) >= 7
+    return algorithms
+
+
+def test_every_parameter_of_every_algorithm_has_help(terrain_sketch_provider):
+    from qgis.core import QgsProcessingParameterDefinition
+
+    if not hasattr(QgsProcessingParameterDefinition, "setHelp"):
+        pytest.skip("QGIS before 3.16 has no parameter help")
+    missing = [(alg.id(), d.name()) for alg in _algorithms(terrain_sketch_provider)
+               for d in alg.parameterDefinitions() if len(d.help().strip()) < 20]
+    assert not missing
+
+
+def test_labels_fit_the_dialog(terrain_sketch_provider):
+    from qgis.core import QgsProcessingParameterDefinition
+
+    optional = QgsProcessingParameterDefinition.Flag.FlagOptional
+    too_long = []
+    for alg in _algorithms(terrain_sketch_provider):
+        for d in alg.parameterDefinitions():
+            label = d.description() + (" [optional]" if d.flags() & optional else "")
+            if len(label) > LONGEST_LABEL:
+                too_long.append((alg.id(), d.name(), label))
+    assert not too_long
+
+
+def test_the_sketch_dialog_opens_on_a_first_sketch(terrain_sketch_provider):
+    from terrain_sketch.algorithms import common_parameters as common
+
+    alg = terrain_sketch_provider.algorithm("sketch")
+    inputs = [d for d in alg.parameterDefinitions() if not d.isDestination()]
+    first = [d.name() for d in inputs if not common.is_advanced(d)]
+    assert first == SKETCH_FIRST and len(first) <= 16
+    advanced = {d.name() for d in inputs if common.is_advanced(d)}
+    assert {"METRIC", "RATING", "SIMPLIFY_METHOD", "SIMPLIFY_TOLERANCE", "HORIZON", "AZIMUTH",
+            "DEPTH_CUEING", "DEPTH_DETAIL", "NEG_PARALLEL_SYMBOL"} <= advanced
+    assert {n for n in advanced if n.startswith("EXTEND_")} == {
+        side + key for side in ("EXTEND_LEFT_", "EXTEND_RIGHT_")
+        for key in ("POS_PARALLEL", "POS_ORTHOGONAL", "NEG_ORTHOGONAL", "NEG_PARALLEL")}
+    assert not any(common.is_advanced(d) for d in alg.destinationParameterDefinitions())
+
+
+def test_the_helpers_for_new_algorithms(qgis_app):
+    """common_parameters.add / with_help / advanced: what placelayer, summits, panorama and
+    animate use to define their parameters."""
+    from qgis.core import QgsProcessingAlgorithm, QgsProcessingParameterNumber
+
+    from terrain_sketch.algorithms import common_parameters as common
+
+    class Algorithm(QgsProcessingAlgorithm):
+        def initAlgorithm(self, config=None):  # noqa: N802
+            common.add(self, QgsProcessingParameterNumber("A", "A"), "Help of A.")
+            common.add(self, QgsProcessingParameterNumber("B", "B"), "Help of B.",
+                       is_rarely_changed=True)
+
+    alg = Algorithm()
+    alg.initAlgorithm()
+    a, b = alg.parameterDefinition("A"), alg.parameterDefinition("B")
+    assert (a.help(), b.help()) == ("Help of A.", "Help of B.")
+    assert not common.is_advanced(a) and common.is_advanced(b)
+    c = common.advanced(common.with_help(QgsProcessingParameterNumber("C", "C"), "Help."))
+    assert common.is_advanced(c) and c.help() == "Help."
+    assert "Help." in c.toolTip()  # what the dialog shows on hovering the field
