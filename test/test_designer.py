@@ -1,0 +1,233 @@
+"""The sketch designer as the desktop user meets it (issue 12, items 3 and 4), under offscreen Qt
+with pytest-qgis: the dock opens from the plugin's action, the preview follows the sliders
+(computed off the GUI thread, a few changes in a burst computed once), its stroke count is the
+algorithm's, and *Add to project* gives what processing.run gives."""
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from terrain_sketch.core import sketch
+
+
+def wait_for(condition, timeout=120.0):
+    from qgis.PyQt.QtCore import QCoreApplication
+
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError("timed out")
+        QCoreApplication.processEvents()
+        time.sleep(0.005)
+
+
+@pytest.fixture()
+def project_dem(write_dem, tmp_path, qgis_new_project):
+    from qgis.core import QgsProject, QgsRasterLayer
+
+    rng = np.random.default_rng(3)
+    z = np.round(np.cumsum(rng.normal(0, 4, (45, 60)), axis=0) * 2 + 400)
+    path = write_dem(tmp_path / "ridges.tif", z, (300000, 25, 0, 5000000, 0, -25), 32633,
+                     dtype=np.float32)
+    layer = QgsRasterLayer(path, "ridges")
+    assert layer.isValid()
+    QgsProject.instance().addMapLayer(layer)
+    yield layer
+    QgsProject.instance().removeAllMapLayers()
+    QgsProject.instance().layoutManager().clear()
+    QgsProject.instance().layerTreeRoot().removeAllChildren()
+
+
+@pytest.fixture()
+def designer(terrain_sketch_provider, project_dem):
+    from terrain_sketch.gui.designer import SketchDesigner
+
+    dock = SketchDesigner(None)
+    dock.dem.setLayer(project_dem)
+    dock.show()
+    ready(dock)
+    yield dock
+    dock.engine.cancel()
+    wait_for(lambda: not dock.engine.is_busy())
+    dock.close()
+    dock.deleteLater()
+
+
+def ready(dock):
+    """Wait until the preview shows the designer's current settings."""
+    wait_for(lambda: not dock._timer.isActive() and not dock.engine.is_busy()
+             and dock.engine.last_result is not None)
+
+
+def strokes_of(settings):
+    """The strokes the algorithm's core gives for ``settings`` (computed here from scratch)."""
+    from osgeo import gdal
+
+    from terrain_sketch.core import rating
+
+    dataset = gdal.Open(settings_source(settings))
+    z = dataset.GetRasterBand(1).ReadAsArray().astype(float)
+    valid = np.isfinite(z)
+    row, col = rating.rate_dem(z, valid, settings.metric, 25.0, 25.0, settings.z_factor)
+    grid = sketch.Grid(z=z * settings.z_factor, geotransform=(300000, 25, 0, 5000000, 0, -25),
+                       cell_width=25.0, cell_height=25.0)
+    return sketch.sketch(grid, row, col, settings.params).strokes
+
+
+def settings_source(settings):
+    from qgis.core import QgsProject
+
+    return QgsProject.instance().mapLayer(settings.dem).source()
+
+
+# ------------------------------------------------------------------------------ the plugin
+
+
+def test_the_dock_opens_from_its_action_in_the_menu_and_toolbar(
+        no_terrain_sketch_provider, qgis_iface, project_dem):
+    from qgis.PyQt.QtWidgets import QAction, QDockWidget, QToolBar
+
+    import terrain_sketch
+
+    plugin = terrain_sketch.classFactory(qgis_iface)
+    plugin.initGui()
+    try:
+        window = qgis_iface.mainWindow()
+        action = window.findChild(QAction, "TerrainSketchDesignerAction")
+        assert action is not None and action is plugin.designer_action
+        toolbar = plugin.toolbar
+        assert isinstance(toolbar, QToolBar) and toolbar.objectName() == "TerrainSketchToolBar"
+        assert action in toolbar.actions()
+        assert window.findChild(QDockWidget, "TerrainSketchDesigner") is None  # made on demand
+        action.trigger()
+        dock = window.findChild(QDockWidget, "TerrainSketchDesigner")
+        # pytest-qgis's iface stub does not dock it (its addDockWidget does nothing): the
+        # plugin keeps the reference, parented to the main window as QGIS would hold it.
+        assert dock is not None and dock is plugin.designer
+        # shown (the stub's main window itself stays hidden under offscreen tests)
+        assert not dock.isHidden() and dock.isVisibleTo(window)
+        assert dock.layer() is project_dem
+        action.trigger()  # a second time: the same dock, still open
+        assert window.findChildren(QDockWidget, "TerrainSketchDesigner") == [dock]
+        wait_for(lambda: not dock.engine.is_busy() and not dock._timer.isActive())
+    finally:
+        plugin.unload()
+    assert plugin.designer is None and plugin.designer_action is None
+
+
+# ------------------------------------------------------------------------------ the preview
+
+
+def test_the_preview_is_the_algorithms_sketch(designer):
+    """The first preview: the DEM rated with progress, then as many strokes as the sketch of
+    the same settings has (computed independently, from the file, by core.sketch)."""
+    count = designer.preview.stroke_count()
+    assert count == len(strokes_of(designer.settings())) > 0
+    assert "rating" in designer.engine.last_result.stages
+
+
+def test_moving_a_slider_changes_the_stroke_count(designer):
+    before = designer.preview.stroke_count()
+    row = designer.types[0]  # +parallel
+    row.slider.setValue(row.slider.value() + 250)
+    assert row.share.value() > 2.5
+    ready(designer)
+    after = designer.preview.stroke_count()
+    assert after != before
+    assert after == len(strokes_of(designer.settings()))
+    # Only the moved type was computed again: the rating and the view stage came from the cache.
+    assert designer.engine.last_result.stages == []
+    row.draw.setChecked(False)
+    ready(designer)
+    expected = strokes_of(designer.settings())
+    assert designer.preview.stroke_count() == len(expected)
+    assert all(s.stroke_type != "+parallel" for s in expected)
+    assert "+parallel" not in designer.preview.counts()
+
+
+def test_a_burst_of_changes_is_computed_once_off_the_gui_thread(designer, monkeypatch):
+    main = threading.current_thread()
+    seen = []
+    original = sketch.SketchView.layout_lines
+
+    def recording(self, params):
+        seen.append((threading.current_thread() is not main, params.tolerances[1]))
+        return original(self, params)
+
+    monkeypatch.setattr(sketch.SketchView, "layout_lines", recording)
+    row = designer.types[1]
+    for share in (1.0, 1.2, 1.4, 1.6, 1.8):  # within the 200 ms the designer gathers
+        row.share.setValue(share)
+    ready(designer)
+    assert seen == [(True, 1.8)]
+
+
+def test_the_view_controls(designer):
+    from terrain_sketch.core import views
+
+    designer.sides.button(views.WEST).click()
+    settings = designer.settings()
+    assert (settings.azimuth, settings.params.view) == (None, views.WEST)
+    assert designer.azimuth.value() == 270.0
+    designer.azimuth.setValue(225.0)
+    settings = designer.settings()
+    assert settings.azimuth == 225.0 and designer.sides.checkedButton() is None
+    designer.dial.setValue(1)  # one degree from the bottom of the dial: snaps onto the south
+    assert designer.settings().azimuth is None
+    assert designer.sides.checkedButton() is designer.sides.button(views.SOUTH)
+    ready(designer)
+
+
+def test_python_call_names_the_dem_by_its_source(designer, project_dem):
+    text = designer.call.toPlainText()
+    assert text == designer.python_call()
+    assert text.startswith('processing.run("terrainsketch:sketch", {')
+    assert repr(project_dem.source()) in text
+    designer.types[2].share.setValue(3.25)
+    assert "'TOL_NEG_ORTHOGONAL': 3.25" in designer.call.toPlainText()
+    ready(designer)
+
+
+# ------------------------------------------------------------------------------ Add to project
+
+
+FIELDS = ("stroke_type", "profile", "first_cell", "last_cell", "n_cells", "n_core",
+          "max_rating")
+
+
+def features(layer):
+    """The features' SPEC fields and geometry (a GeoPackage adds its fid, a memory layer
+    does not), sorted."""
+    rows = []
+    for feature in layer.getFeatures():
+        rows.append((tuple(feature[name] for name in FIELDS), feature.geometry().asWkt(6)))
+    return sorted(rows, key=repr)
+
+
+def test_add_to_project_gives_what_processing_run_gives(designer, project_dem, tmp_path):
+    import processing
+    from qgis.core import QgsProject, QgsVectorLayer
+
+    designer.types[3].share.setValue(2.0)
+    designer.sides.button(1).click()  # from the west
+    ready(designer)
+    outcome = []
+    designer.added.connect(lambda ok, results: outcome.append((ok, results)))
+    assert designer.add_to_project() is not None
+    wait_for(lambda: outcome)
+    ok, results = outcome[0]
+    assert ok
+    project = QgsProject.instance()
+    group = project.layerTreeRoot().findGroup("ridges from the west")
+    assert group is not None and len(group.children()) == 2
+    assert project.layoutManager().layoutByName("Sketch of ridges from the west") is not None
+    added = {node.name(): project.mapLayer(node.layerId()) for node in group.children()}
+
+    direct = processing.run("terrainsketch:sketch", designer.parameters(
+        str(tmp_path / "strokes.gpkg"), str(tmp_path / "layout.gpkg")))
+    for name, output in (("Strokes on the map", "OUTPUT_STROKES"),
+                         ("Sketch layout", "OUTPUT_LAYOUT")):
+        expected = QgsVectorLayer(direct[output], "expected", "ogr")
+        assert features(added[name]) == features(expected), name
+    assert len(features(added["Strokes on the map"])) == designer.preview.stroke_count()
