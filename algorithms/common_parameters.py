@@ -99,11 +99,25 @@ def is_advanced(definition):
     return bool(definition.flags() & ADVANCED_FLAG)
 
 
-def add(alg, definition, help_text, is_rarely_changed=False):
-    """Add ``definition`` to ``alg`` with its help, Advanced when ``is_rarely_changed``."""
+def with_decimals(definition, decimals):
+    """A number parameter's field showing ``decimals`` digits (the dialog shows 6 otherwise:
+    2.500000 for a share of 2.5 %); returns it."""
+    metadata = dict(definition.metadata())
+    wrapper = dict(metadata.get("widget_wrapper") or {})
+    wrapper["decimals"] = int(decimals)
+    metadata["widget_wrapper"] = wrapper
+    definition.setMetadata(metadata)
+    return definition
+
+
+def add(alg, definition, help_text, is_rarely_changed=False, decimals=None):
+    """Add ``definition`` to ``alg`` with its help, Advanced when ``is_rarely_changed``, a
+    number field with ``decimals`` digits when given."""
     with_help(definition, help_text)
     if is_rarely_changed:
         advanced(definition)
+    if decimals is not None:
+        with_decimals(definition, decimals)
     alg.addParameter(definition)
     return definition
 
@@ -178,7 +192,7 @@ def add_core_cell_parameters(alg, extensions=True, draw=True):
             "core cells; as a rating value: the rating beyond which a cell is one. A smaller "
             "share (a larger rating) keeps fewer, stronger features, so fewer strokes. "
             "Default: the thesis's share, {1:g} %.").format(
-                corecells.TYPES[i], corecells.THESIS_SHARES[i]))
+                corecells.TYPES[i], corecells.THESIS_SHARES[i]), decimals=3)
         if extensions:
             for name, side, default in (
                     (extend_left_name(key), tr("left"), sketch.THESIS_EXTEND_LEFT[i]),
@@ -199,14 +213,14 @@ def add_layout_parameters(alg):
     add(alg, QgsProcessingParameterNumber(
         VERTICAL_EXAGGERATION, tr("Vertical exaggeration"),
         type=QgsProcessingParameterNumber.Type.Double, defaultValue=3.0, minValue=0.0),
-        tr("Multiplies the heights in the drawing (the thesis: 3)."))
+        tr("Multiplies the heights in the drawing (the thesis: 3)."), decimals=2)
     add(alg, QgsProcessingParameterNumber(
         PROFILE_SEPARATION, tr("Profile separation (map units, 0 = automatic)"),
         type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0), tr(
         "The vertical offset between neighbouring profiles in the drawing, in map units; 0 "
         "takes a fifth of the spacing between profiles. Equal to the cell size, the view from "
         "the south lines up with the DEM as a plan-oblique map; small (the thesis: 2 m on "
-        "10 m cells) gives a landscape."))
+        "10 m cells) gives a landscape."), decimals=3)
 
 
 def add_depth_detail_parameter(alg):
@@ -218,7 +232,7 @@ def add_depth_detail_parameter(alg):
         optional=True), tr(
         "Tolerances rise with depth: at the back profile they are (1 + this) times the "
         "front's, so distant profiles keep only their main features. 0 keeps the thesis's "
-        "constant tolerances."), is_rarely_changed=True)
+        "constant tolerances."), is_rarely_changed=True, decimals=2)
 
 
 def read_depth_detail(alg, parameters, context):

@@ -165,7 +165,7 @@ class Sketch(TerrainSketchAlgorithm):
             maxValue=360.0, optional=True), self.tr(
             "With View from 'Any direction': where the viewer looks from, in degrees "
             "clockwise from north (180 from the south, 225 from the south-west)."),
-            is_rarely_changed=True)
+            is_rarely_changed=True, decimals=1)
         common.add(self, QgsProcessingParameterEnum(
             self.DEPTH_CUEING, self.tr("Depth cueing (adds the field 'depth')"),
             options=[self.tr("Off"), self.tr("Lighter and thinner with distance"),

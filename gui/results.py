@@ -130,9 +130,15 @@ class Presentation:
                 self.group_name, [g.name() for g in root.findGroups()]))
             self.group.setExpanded(True)
         self.layers[dest_id] = layer
-        # Keep the outputs' order whatever order QGIS loads them in.
-        index = sum(1 for other in self.order[:self.order.index(dest_id)]
-                    if other in self.layers)
+        # QGIS may have put the layer anywhere, our group included (it inserts at the layer
+        # tree's current node): put a copy of its node after the outputs that come before it,
+        # whatever order QGIS loads them in, then take the old node out (in that order: a layer
+        # whose last node goes leaves the project).
+        earlier = {self.layers[other].id() for other in self.order[:self.order.index(dest_id)]
+                   if other in self.layers}
+        children = self.group.children()
+        index = 1 + max([n for n, child in enumerate(children)
+                         if getattr(child, "layerId", lambda: None)() in earlier], default=-1)
         moved = node.clone()
         moved.setItemVisibilityChecked(False)
         self.group.insertChildNode(index, moved)

@@ -119,3 +119,36 @@ def test_a_failing_arrangement_is_reported_not_raised(terrain_sketch_provider, d
     processor = results.OutputPostProcessor(Broken(), "id", None)
     processor.postProcessLayer(dem_layer, QgsProcessingContext(), Feedback())
     assert messages and "planted" in messages[0]
+
+
+@pytest.mark.parametrize("first", ["layout", "strokes"])
+def test_outputs_keep_their_order_wherever_qgis_puts_them(qgis_new_project, first):
+    """QGIS inserts a loaded layer at the layer tree's current node, which after the first
+    output is in our group: the second must still land in its place, and no layer may leave
+    the project on the way (a layer whose last tree node goes is removed)."""
+    from qgis.core import QgsProcessingContext, QgsProject, QgsVectorLayer
+    from qgis.PyQt.QtCore import QCoreApplication
+
+    from terrain_sketch.gui import results
+
+    project = QgsProject.instance()
+    project.layoutManager().clear()
+    context = QgsProcessingContext()
+    context.setProject(project)
+    layers = {name: QgsVectorLayer("LineString?crs=EPSG:32611", name, "memory")
+              for name in ("layout", "strokes")}
+    presentation = results.Presentation("a group", "a layout", "layout", ["layout", "strokes"])
+    second = "strokes" if first == "layout" else "layout"
+    project.addMapLayer(layers[first])
+    presentation.place(layers[first], first, context)
+    project.addMapLayer(layers[second], False)
+    presentation.group.insertLayer(0, layers[second])  # where QGIS would put it
+    presentation.place(layers[second], second, context)
+    QCoreApplication.processEvents()  # the layer tree removes orphaned layers later
+    group = project.layerTreeRoot().findGroup("a group")
+    assert [child.name() for child in group.children()] == ["layout", "strokes"]
+    assert all(project.mapLayer(layer.id()) is layer for layer in layers.values())
+    assert project.layoutManager().layoutByName("a layout") is not None
+    project.removeAllMapLayers()
+    project.layoutManager().clear()
+    project.layerTreeRoot().removeAllChildren()
