@@ -6,7 +6,7 @@
 #                chroot (scripts/qgis340_chroot.sh; built once into /var/cache/terrain-sketch,
 #                skipped with a message where that is impossible; QGIS340=no skips it)
 #   make test-qgis340   only the QGIS 3.40 part
-#   make bench   run the rating benchmark
+#   make bench   run the rating benchmark and the sketch designer's (bench/bench_designer.py)
 #
 # Debian packages are installed only when one is missing (apt-get update first; sudo unless
 # root).  Test tools go into .venv, made from Debian's Python (/usr/bin/python3, the one with
@@ -31,7 +31,7 @@ help:
 	@echo "make demo   - sketch a sample DEM from the south and west headless, with PNGs (build/demo/)"
 	@echo "make test   - run the tests (QGIS 3.22 here, then 3.40 LTR in a trixie chroot)"
 	@echo "make test-qgis340 - only the QGIS 3.40 LTR part"
-	@echo "make bench  - run the rating benchmark"
+	@echo "make bench  - run the rating and sketch designer benchmarks"
 	@echo "make package - the plugin zip for QGIS's Install from ZIP (in dist/)"
 	@echo "make gallery - remake the README's pictures (docs/gallery/) from the sample DEM"
 	@echo "make clean  - remove build/, dist/, .venv/ and the caches"
@@ -82,6 +82,7 @@ $(BENCH_STAMP): requirements-bench.txt $(VENV_STAMP)
 
 bench: $(BENCH_STAMP)
 	$(VENV_PYTHON) bench/bench_rating.py $(BENCH_ARGS)
+	$(VENV_PYTHON) bench/bench_designer.py
 
 clean:
 	rm -rf build $(DIST_DIR) $(VENV) .pytest_cache .hypothesis test/.hypothesis

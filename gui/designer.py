@@ -1,10 +1,11 @@
 """The sketch designer: a dock where a sketch is tuned live and then added to the project.
 
 The cartographer picks a DEM and a view and moves the four stroke types' tolerance sliders; the
-preview redraws as they move.  Changes are gathered for 200 ms (at most one redraw per 200 ms
-while a slider is dragged, the last position always drawn), then a ``PreviewTask`` computes what
-changed off the GUI thread (``preview_engine``): the first rating of a DEM with progress, after
-that only the type whose slider moved.  *Add to project* runs ``terrainsketch:sketch`` with the
+preview redraws as they move.  Changes are debounced to at most one request per 200 ms (the
+first of a burst at once, the last when the 200 ms end, so a dragged slider redraws as it moves
+and its last position is always drawn); a ``PreviewTask`` computes what changed off the GUI
+thread (``preview_engine``): the first rating of a DEM with progress, after that only the type
+whose slider moved.  *Add to project* runs ``terrainsketch:sketch`` with the
 same parameters in the background, so the result is the algorithm's, reproducible, and lands as
 every desktop sketch does (a layer group and a print layout, ``results``); the equivalent
 ``processing.run`` call is shown for copying.
@@ -175,14 +176,14 @@ class SketchDesigner(QgsDockWidget):
         self._timer = QTimer(self)
         self._timer.setSingleShot(True)
         self._timer.setInterval(DEBOUNCE_MS)
-        self._timer.timeout.connect(self.refresh)
+        self._timer.timeout.connect(self._window_ended)
+        self._pending = False
         self._build()
         self.engine.previewReady.connect(self._show_preview)
         self.engine.previewFailed.connect(self._show_failure)
         self.engine.progressChanged.connect(lambda value: self.progress.setValue(int(value)))
         self.engine.busyChanged.connect(self._busy)
-        self._update_call()
-        self._schedule()
+        self._update_call()  # the first preview is asked for when the dock is shown
 
     # ------------------------------------------------------------------ the widgets
 
@@ -455,14 +456,28 @@ class SketchDesigner(QgsDockWidget):
         self._schedule()
 
     def _schedule(self):
-        # The first change of a burst starts the clock; later ones ride along, so a dragged
-        # slider redraws every DEBOUNCE_MS and the last position is always drawn.
-        if not self._timer.isActive():
+        # At most one request per DEBOUNCE_MS: the first change of a burst is asked for at
+        # once (a click or a typed value redraws without waiting), later ones within the window
+        # are gathered and the last is asked for when it ends; so a dragged slider redraws as
+        # it moves and its last position is always drawn.  (The engine also coalesces requests
+        # made while it computes.)
+        if self._timer.isActive():
+            self._pending = True
+            return
+        self._pending = False
+        self._timer.start()
+        self.refresh()
+
+    def _window_ended(self):
+        if self._pending:
+            self._pending = False
             self._timer.start()
+            self.refresh()
 
     def refresh(self):
-        """Ask for the preview of the current settings now (the debounce ends here)."""
-        self._timer.stop()
+        """Ask for the preview of the current settings now (nothing while closed)."""
+        if self.isHidden():
+            return
         layer = self.layer()
         if layer is None:
             self.preview.clear()
@@ -558,8 +573,15 @@ class SketchDesigner(QgsDockWidget):
         self.added.emit(bool(ok), self.last_added)
 
     def closeEvent(self, event):  # noqa: N802 (Qt's name)
+        # A closed designer computes nothing: no pending preview, no running task.
+        self._timer.stop()
+        self._pending = False
         self.engine.cancel()
         super().closeEvent(event)
+
+    def showEvent(self, event):  # noqa: N802 (Qt's name)
+        super().showEvent(event)
+        self._changed()  # what changed while it was closed (a new layer, say)
 
 
 class _RunFeedback(QgsProcessingFeedback):

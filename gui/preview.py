@@ -57,6 +57,7 @@ class SketchPreview(QGraphicsView):
         super().__init__(parent)
         self.setObjectName("TerrainSketchPreview")
         self.setScene(QGraphicsScene(self))
+        self.scene().setItemIndexMethod(QGraphicsScene.ItemIndexMethod.NoIndex)  # five items
         self.setBackgroundBrush(QBrush(QColor(255, 255, 255)))
         self.setRenderHint(QPainter.RenderHint.Antialiasing, True)
         self.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
@@ -76,8 +77,11 @@ class SketchPreview(QGraphicsView):
         for line in lines:
             path = lines_to_path(line.points, line.offsets)
             pen = QPen(_colour(_COLOURS.get(line.stroke_type, "0,0,0,255")))
+            # Width 0: a one-pixel cosmetic line, and QGraphicsPathItem then bounds the path
+            # by its control points; any other width makes it stroke the whole path first
+            # (0.1 s on a 1000 x 1000 DEM's sketch).
+            pen.setWidthF(0.0)
             pen.setCosmetic(True)
-            pen.setWidthF(1.0)
             if line.stroke_type in _DOTTED:
                 pen.setStyle(Qt.PenStyle.DotLine)
             item = QGraphicsPathItem(path)

@@ -56,8 +56,8 @@ def designer(terrain_sketch_provider, project_dem):
 
 def ready(dock):
     """Wait until the preview shows the designer's current settings."""
-    wait_for(lambda: not dock._timer.isActive() and not dock.engine.is_busy()
-             and dock.engine.last_result is not None)
+    wait_for(lambda: not dock._timer.isActive() and not dock._pending
+             and not dock.engine.is_busy() and dock.engine.last_result is not None)
 
 
 def strokes_of(settings):
@@ -146,7 +146,9 @@ def test_moving_a_slider_changes_the_stroke_count(designer):
     assert "+parallel" not in designer.preview.counts()
 
 
-def test_a_burst_of_changes_is_computed_once_off_the_gui_thread(designer, monkeypatch):
+def test_a_burst_of_changes_is_computed_first_and_last_off_the_gui_thread(designer, monkeypatch):
+    """Five changes within the designer's 200 ms window: the first is computed at once, the
+    last when the window ends, the three between never; all in the task's thread."""
     main = threading.current_thread()
     seen = []
     original = sketch.SketchView.layout_lines
@@ -157,10 +159,11 @@ def test_a_burst_of_changes_is_computed_once_off_the_gui_thread(designer, monkey
 
     monkeypatch.setattr(sketch.SketchView, "layout_lines", recording)
     row = designer.types[1]
+    wait_for(lambda: not designer._timer.isActive())  # a fresh window
     for share in (1.0, 1.2, 1.4, 1.6, 1.8):  # within the 200 ms the designer gathers
         row.share.setValue(share)
     ready(designer)
-    assert seen == [(True, 1.8)]
+    assert seen == [(True, 1.0), (True, 1.8)]
 
 
 def test_the_view_controls(designer):
