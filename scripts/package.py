@@ -17,8 +17,8 @@ REPO = Path(__file__).resolve().parent.parent
 PACKAGE = "terrain_sketch"
 TOP_FILES = ("__init__.py", "plugin.py", "provider.py", "metadata.txt", "LICENSE")
 # Folders of the plugin and the kinds of file they hold at run time.
-FOLDERS = {"algorithms": (".py",), "core": (".py",), "icons": (".svg", ".png"),
-           "i18n": (".qm",)}
+FOLDERS = {"algorithms": (".py",), "core": (".py",), "gui": (".py",),
+           "icons": (".svg", ".png"), "i18n": (".qm",)}
 # What the QGIS plugin repository checks in metadata.txt (required, then recommended).
 REQUIRED = ("name", "qgisMinimumVersion", "description", "about", "version", "author",
             "email", "repository")

@@ -48,7 +48,8 @@ def test_zip_is_named_by_version_and_holds_one_folder(plugin_zip):
     assert all(name.startswith("terrain_sketch/") for name in names)
     for required in ("__init__.py", "plugin.py", "provider.py", "metadata.txt", "LICENSE",
                      "algorithms/sketch.py", "algorithms/export_layout.py", "core/rating.py",
-                     "core/profiles.py", metadata["icon"]):
+                     "core/profiles.py", "gui/__init__.py", "gui/designer.py",
+                     "gui/results.py", metadata["icon"]):
         assert "terrain_sketch/" + required in names, required
 
 
@@ -64,7 +65,7 @@ def test_zip_holds_only_what_a_user_needs(plugin_zip):
         assert "__pycache__" not in parts and not name.endswith(".pyc"), name
         assert not name.startswith("requirements"), name
     # every Python module of the plugin is in (nothing the provider imports is missing)
-    for folder in ("algorithms", "core"):
+    for folder in ("algorithms", "core", "gui"):
         for path in (REPO / folder).glob("*.py"):
             assert f"{folder}/{path.name}" in names, path
 
