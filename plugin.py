@@ -10,7 +10,12 @@ import os
 from qgis.core import QgsApplication
 from qgis.PyQt.QtCore import QCoreApplication, Qt
 from qgis.PyQt.QtGui import QIcon
-from qgis.PyQt.QtWidgets import QAction, QWidget
+from qgis.PyQt.QtWidgets import QWidget
+
+try:
+    from qgis.PyQt.QtWidgets import QAction
+except ImportError:  # Qt6 has it in QtGui (QGIS's qgis.PyQt shim usually re-exports it)
+    from qgis.PyQt.QtGui import QAction
 
 from .provider import TerrainSketchProvider
 

@@ -35,6 +35,9 @@ from ..algorithms import common_parameters as common
 from ..core import azimuth, corecells, sketch
 
 
+CAN_CANCEL = QgsTask.Flag.CanCancel if hasattr(QgsTask, "Flag") else QgsTask.CanCancel
+
+
 def tr(text):
     return QCoreApplication.translate("TerrainSketch", text)
 
@@ -122,7 +125,7 @@ class PreviewTask(QgsTask):
     """Computes the stages a request lacks and the preview's lines (see the module)."""
 
     def __init__(self, request, dem_entry, rated, stage):
-        super().__init__(tr("Terrain sketch preview"), QgsTask.Flag.CanCancel)
+        super().__init__(tr("Terrain sketch preview"), CAN_CANCEL)
         self.request = request
         self.dem_entry = dem_entry  # (DemInput, Grid, layout CRS) or None
         self.rated = rated  # (Grid, row rating, column rating) or None

@@ -3,29 +3,19 @@ with pytest-qgis: the dock opens from the plugin's action, the preview follows t
 (computed off the GUI thread, a few changes in a burst computed once), its stroke count is the
 algorithm's, and *Add to project* gives what processing.run gives."""
 import threading
-import time
 
 import numpy as np
 import pytest
 
+from desktop_helpers import DesktopStub, clear_project, wait_for
 from terrain_sketch.core import sketch
 
 
-def wait_for(condition, timeout=120.0):
-    from qgis.PyQt.QtCore import QCoreApplication
-
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError("timed out")
-        QCoreApplication.processEvents()
-        time.sleep(0.005)
-
-
 @pytest.fixture()
-def project_dem(write_dem, tmp_path, qgis_new_project):
+def project_dem(write_dem, tmp_path, qgis_app):
     from qgis.core import QgsProject, QgsRasterLayer
 
+    clear_project()
     rng = np.random.default_rng(3)
     z = np.round(np.cumsum(rng.normal(0, 4, (45, 60)), axis=0) * 2 + 400)
     path = write_dem(tmp_path / "ridges.tif", z, (300000, 25, 0, 5000000, 0, -25), 32633,
@@ -34,9 +24,7 @@ def project_dem(write_dem, tmp_path, qgis_new_project):
     assert layer.isValid()
     QgsProject.instance().addMapLayer(layer)
     yield layer
-    QgsProject.instance().removeAllMapLayers()
-    QgsProject.instance().layoutManager().clear()
-    QgsProject.instance().layerTreeRoot().removeAllChildren()
+    clear_project()
 
 
 @pytest.fixture()
@@ -85,35 +73,41 @@ def settings_source(settings):
 
 
 def test_the_dock_opens_from_its_action_in_the_menu_and_toolbar(
-        no_terrain_sketch_provider, qgis_iface, project_dem):
+        no_terrain_sketch_provider, project_dem):
+    from qgis.PyQt.QtCore import Qt
     from qgis.PyQt.QtWidgets import QAction, QDockWidget, QToolBar
 
     import terrain_sketch
 
-    plugin = terrain_sketch.classFactory(qgis_iface)
+    iface = DesktopStub()
+    window = iface.mainWindow()
+    window.show()
+    plugin = terrain_sketch.classFactory(iface)
     plugin.initGui()
     try:
-        window = qgis_iface.mainWindow()
         action = window.findChild(QAction, "TerrainSketchDesignerAction")
         assert action is not None and action is plugin.designer_action
-        toolbar = plugin.toolbar
-        assert isinstance(toolbar, QToolBar) and toolbar.objectName() == "TerrainSketchToolBar"
-        assert action in toolbar.actions()
+        assert action in iface.menus["&Terrain Sketch"]
+        toolbar = window.findChild(QToolBar, "TerrainSketchToolBar")
+        assert toolbar is not None and action in toolbar.actions()
         assert window.findChild(QDockWidget, "TerrainSketchDesigner") is None  # made on demand
         action.trigger()
         dock = window.findChild(QDockWidget, "TerrainSketchDesigner")
-        # pytest-qgis's iface stub does not dock it (its addDockWidget does nothing): the
-        # plugin keeps the reference, parented to the main window as QGIS would hold it.
         assert dock is not None and dock is plugin.designer
-        # shown (the stub's main window itself stays hidden under offscreen tests)
-        assert not dock.isHidden() and dock.isVisibleTo(window)
+        assert dock.isVisible()
+        assert window.dockWidgetArea(dock) == Qt.DockWidgetArea.RightDockWidgetArea
         assert dock.layer() is project_dem
-        action.trigger()  # a second time: the same dock, still open
+        wait_for(lambda: dock.preview.stroke_count() > 0)  # it previews the project's DEM
+        dock.close()
+        action.trigger()  # closed, then the action again: the same dock, open again
         assert window.findChildren(QDockWidget, "TerrainSketchDesigner") == [dock]
+        assert dock.isVisible()
         wait_for(lambda: not dock.engine.is_busy() and not dock._timer.isActive())
     finally:
         plugin.unload()
     assert plugin.designer is None and plugin.designer_action is None
+    assert iface.menus["&Terrain Sketch"] == []
+    window.close()
 
 
 # ------------------------------------------------------------------------------ the preview

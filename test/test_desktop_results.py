@@ -4,11 +4,14 @@ layer alone, fitted to it; headless runs leave nothing of that."""
 import numpy as np
 import pytest
 
+from desktop_helpers import clear_project
+
 
 @pytest.fixture()
-def dem_layer(write_dem, tmp_path, qgis_new_project):
+def dem_layer(write_dem, tmp_path, qgis_app):
     from qgis.core import QgsProject, QgsRasterLayer
 
+    clear_project()
     rng = np.random.default_rng(7)
     z = np.round(np.cumsum(rng.normal(0, 4, (40, 50)), axis=0) + 300)
     path = write_dem(tmp_path / "hills.tif", z, (400000, 30, 0, 4100000, 0, -30), 32611,
@@ -17,9 +20,7 @@ def dem_layer(write_dem, tmp_path, qgis_new_project):
     assert layer.isValid()
     QgsProject.instance().addMapLayer(layer)
     yield layer
-    QgsProject.instance().removeAllMapLayers()
-    QgsProject.instance().layoutManager().clear()
-    QgsProject.instance().layerTreeRoot().removeAllChildren()
+    clear_project()
 
 
 def sketch_parameters(layer, **changes):
@@ -122,7 +123,7 @@ def test_a_failing_arrangement_is_reported_not_raised(terrain_sketch_provider, d
 
 
 @pytest.mark.parametrize("first", ["layout", "strokes"])
-def test_outputs_keep_their_order_wherever_qgis_puts_them(qgis_new_project, first):
+def test_outputs_keep_their_order_wherever_qgis_puts_them(qgis_app, first):
     """QGIS inserts a loaded layer at the layer tree's current node, which after the first
     output is in our group: the second must still land in its place, and no layer may leave
     the project on the way (a layer whose last tree node goes is removed)."""
@@ -131,8 +132,7 @@ def test_outputs_keep_their_order_wherever_qgis_puts_them(qgis_new_project, firs
 
     from terrain_sketch.gui import results
 
-    project = QgsProject.instance()
-    project.layoutManager().clear()
+    project = clear_project()
     context = QgsProcessingContext()
     context.setProject(project)
     layers = {name: QgsVectorLayer("LineString?crs=EPSG:32611", name, "memory")
@@ -149,6 +149,4 @@ def test_outputs_keep_their_order_wherever_qgis_puts_them(qgis_new_project, firs
     assert [child.name() for child in group.children()] == ["layout", "strokes"]
     assert all(project.mapLayer(layer.id()) is layer for layer in layers.values())
     assert project.layoutManager().layoutByName("a layout") is not None
-    project.removeAllMapLayers()
-    project.layoutManager().clear()
-    project.layerTreeRoot().removeAllChildren()
+    clear_project()
