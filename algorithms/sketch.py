@@ -132,7 +132,7 @@ class Sketch(TerrainSketchAlgorithm):
             type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0),
             self.tr("In layout units (square units for Visvalingam): thins the strokes' "
                     "vertices for small drawings; strokes keep their ends and stay on their "
-                    "profiles. 0 keeps every vertex."), is_rarely_changed=True)
+                    "profiles. 0 keeps every vertex."), is_rarely_changed=True, decimals=3)
         common.add_layout_parameters(self)
         common.add(self, QgsProcessingParameterBoolean(
             self.HORIZON, self.tr("Draw the horizon"), defaultValue=True),

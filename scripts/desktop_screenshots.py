@@ -18,7 +18,7 @@ import time
 import traceback
 
 from qgis.core import QgsApplication, QgsProject, QgsRasterLayer
-from qgis.PyQt.QtCore import QSize, Qt, QTimer
+from qgis.PyQt.QtCore import QPoint, Qt, QTimer
 from qgis.PyQt.QtGui import QImage
 from qgis.PyQt.QtWidgets import QAction, QDockWidget, QGroupBox, QPushButton, QScrollArea
 from qgis.utils import iface
@@ -143,10 +143,10 @@ def shoot_dialog():
     if boxes:
         boxes[0].setCollapsed(False)
         if area is not None:
-            later(300, lambda: (area.ensureWidgetVisible(boxes[0], 0, 0),
-                                area.verticalScrollBar().setValue(
-                                    area.verticalScrollBar().value() + 260),
-                                later(600, shoot_advanced)))
+            # its top (title, first fields) at the top of the panel
+            later(300, lambda: (area.verticalScrollBar().setValue(
+                boxes[0].mapTo(area.widget(), QPoint(0, 0)).y() - 8),
+                later(600, shoot_advanced)))
             return
     later(300, run_from_dialog)
 
@@ -243,6 +243,7 @@ def shoot_designer():
     python = dock.findChild(QWidget_type(), "python_group")
     if python is not None:
         python.setCollapsed(False)
+    iface.messageBar().clearWidgets()  # the run's message, shown in after_run.png
     later(800, lambda: (save(iface.mainWindow(), "designer"), save(dock, "designer_dock"),
                         done()))
 
