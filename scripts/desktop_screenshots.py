@@ -10,7 +10,9 @@ Steps, one after another on QGIS's event loop:
 2. *Run* clicked in that dialog: the outputs land in a group named after the DEM and view, a
    print layout is added, the message bar offers to open it; the main window shot;
 3. the print layout opened in its designer and shot;
-4. the sketch designer opened from its action, the +parallel slider moved, the dock shot.
+4. the sketch designer opened from its action, the +parallel slider moved, the dock shot;
+5. (no pictures) the designer's Add to project, and processing.runAndLoadResults from an
+   azimuth while the layer tree's current node is inside a sketch's group.
 """
 import json
 import os
@@ -245,7 +247,41 @@ def shoot_designer():
         python.setCollapsed(False)
     iface.messageBar().clearWidgets()  # the run's message, shown in after_run.png
     later(800, lambda: (save(iface.mainWindow(), "designer"), save(dock, "designer_dock"),
-                        done()))
+                        later(300, add_from_designer)))
+
+
+# ---------------------------------------------------------------------------- 5. no pictures
+
+def add_from_designer():
+    """The designer's Add to project, then processing.runAndLoadResults from an azimuth with
+    the layer tree's current node inside a sketch's group: each lands in its own group."""
+    dock = keep["dock"]
+    outcome = []
+    dock.added.connect(lambda ok, results: outcome.append(ok))
+    keep["added"] = outcome
+    dock.add_button.click()
+    wait_until(lambda: outcome, run_and_load)
+
+
+def run_and_load():
+    import processing
+
+    project = QgsProject.instance()
+    root = project.layerTreeRoot()
+    check("designer_added", keep["added"] == [True] and root.findGroup(
+        "jacksboro from the south (2)") is not None and [
+            c.name() for c in root.findGroup("jacksboro from the south (2)").children()])
+    group = root.findGroup("jacksboro from the south")
+    iface.layerTreeView().setCurrentIndex(iface.layerTreeView().layerTreeModel().node2index(
+        group.children()[0]))
+    processing.runAndLoadResults("terrainsketch:sketch", dict(
+        keep["dock"].parameters(), INPUT=keep["layer"].id(), VIEW=4, AZIMUTH=225.0))
+    seen = root.findGroup("jacksboro from azimuth 225")
+    check("run_and_load_results", seen is not None and [c.name() for c in seen.children()])
+    check("run_and_load_results_layout", project.layoutManager().layoutByName(
+        "Sketch of jacksboro from azimuth 225") is not None)
+    check("layers_in_project", len(project.mapLayers()))
+    done()
 
 
 def QWidget_type():  # noqa: N802 -- a lazy import for the collapsible box's class
@@ -262,6 +298,9 @@ def done():
         and checks.get("group") == ["Sketch layout", "Strokes on the map"]
         and checks.get("group_unchecked") and checks.get("layout_map_layers") == [["Sketch layout"]]
         and checks.get("designer_dock")
+        and checks.get("designer_added") == ["Sketch layout", "Strokes on the map"]
+        and checks.get("run_and_load_results") == ["Sketch layout", "Strokes on the map"]
+        and checks.get("run_and_load_results_layout") and checks.get("layers_in_project") == 7
         and all(s["bytes"] <= MAX_BYTES for s in report["shots"].values()))
     finish()
 
