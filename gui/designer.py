@@ -183,6 +183,8 @@ class SketchDesigner(QgsDockWidget):
         self.engine.previewFailed.connect(self._show_failure)
         self.engine.progressChanged.connect(lambda value: self.progress.setValue(int(value)))
         self.engine.busyChanged.connect(self._busy)
+        # A layer leaving the project takes its cached DEM, ratings and view stages along.
+        self.project.layersRemoved.connect(self._layers_removed)
         self._update_call()  # the first preview is asked for when the dock is shown
 
     # ------------------------------------------------------------------ the widgets
@@ -374,29 +376,6 @@ class SketchDesigner(QgsDockWidget):
             params=params)
         return settings.with_view(azimuth=self._azimuth)
 
-    def set_settings(self, settings):
-        """Show ``settings`` (a SketchSettings of the designer's kind: share tolerances)."""
-        widgets = [self.metric, self.z_factor, self.exaggeration, self.separation] + \
-                  [w for row in self.types for w in (row.draw, row.slider, row.share)]
-        for widget in widgets:
-            widget.blockSignals(True)
-        try:
-            self.metric.setCurrentIndex(settings.metric)
-            self.z_factor.setValue(settings.z_factor)
-            self.exaggeration.setValue(settings.params.vertical_exaggeration)
-            self.separation.setValue(settings.params.separation)
-            for row, draw, share in zip(self.types, settings.params.draw,
-                                        settings.params.tolerances):
-                row.draw.setChecked(draw)
-                row.slider.setEnabled(draw)
-                row.share.setEnabled(draw)
-                row.set_share(share)
-        finally:
-            for widget in widgets:
-                widget.blockSignals(False)
-        self._set_azimuth(settings.view_azimuth())
-        self._changed()
-
     def parameters(self, strokes=QgsProcessing.TEMPORARY_OUTPUT,
                    layout=QgsProcessing.TEMPORARY_OUTPUT):
         """The parameter dict of ``terrainsketch:sketch`` for what the designer shows."""
@@ -446,6 +425,10 @@ class SketchDesigner(QgsDockWidget):
         self._changed()
 
     # ------------------------------------------------------------------ preview
+
+    def _layers_removed(self, layer_ids):
+        for layer_id in layer_ids:
+            self.engine.forget(layer_id)
 
     def _dem_changed(self, layer):
         self.band.setLayer(layer)

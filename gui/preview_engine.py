@@ -121,6 +121,14 @@ class _Feedback(QgsProcessingFeedback):
         super().pushWarning(warning)
 
 
+def _reporter(feedback):
+    """progress(fraction) for core: sets the feedback's progress, False once cancelled."""
+    def report(fraction):
+        feedback.setProgress(100.0 * fraction)
+        return not feedback.isCanceled()
+    return report
+
+
 class PreviewTask(QgsTask):
     """Computes the stages a request lacks and the preview's lines (see the module)."""
 
@@ -175,9 +183,8 @@ class PreviewTask(QgsTask):
             if self.stage is None:
                 next_stage("view")
                 rgrid, row_rating, col_rating = self.rated
-                self.stage = sketch.SketchView(
-                    rgrid, row_rating, col_rating, request.stage_params(),
-                    lambda f: (feedback.setProgress(100.0 * f), not feedback.isCanceled())[1])
+                self.stage = sketch.SketchView(rgrid, row_rating, col_rating,
+                                               request.stage_params(), _reporter(feedback))
             params = request.stage_params()
             lines = self.stage.layout_lines(params)
             stats = [self.stage.type_stats(i, params) for i in range(len(corecells.TYPES))]
@@ -207,9 +214,7 @@ class PreviewTask(QgsTask):
                                       settings.z_factor)
         rated = azimuth.rated_view(
             grid, dem_input.dem, dem_input.valid, settings.azimuth, settings.metric,
-            settings.z_factor, lambda f: (feedback.setProgress(100.0 * f),
-                                          not feedback.isCanceled())[1],
-            azimuth.CACHE, key)
+            settings.z_factor, _reporter(feedback), azimuth.CACHE, key)
         return rated.grid, rated.row_rating, rated.col_rating
 
 

@@ -176,6 +176,16 @@ def test_the_view_controls(designer):
     ready(designer)
 
 
+def test_a_layer_removed_from_the_project_leaves_no_cached_stages(designer, project_dem):
+    from qgis.core import QgsProject
+
+    engine = designer.engine
+    assert engine.dems.items and engine.ratings.items and engine.stages.items
+    QgsProject.instance().removeMapLayer(project_dem.id())
+    assert not engine.dems.items and not engine.ratings.items and not engine.stages.items
+    ready(designer)
+
+
 def test_python_call_names_the_dem_by_its_source(designer, project_dem):
     text = designer.call.toPlainText()
     assert text == designer.python_call()
