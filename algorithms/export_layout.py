@@ -20,6 +20,7 @@ from qgis.core import (
     QgsProcessing,
     QgsProcessingAlgorithm,
     QgsProcessingException,
+    QgsProcessingParameterExtent,
     QgsProcessingParameterFileDestination,
     QgsProcessingParameterMultipleLayers,
     QgsProcessingParameterNumber,
@@ -33,7 +34,7 @@ from qgis.PyQt.QtGui import QColor
 
 from . import common_parameters as common
 from . import styles
-from .base import TerrainSketchAlgorithm
+from .base import TerrainSketchAlgorithm, _is_null
 
 if hasattr(QgsUnitTypes, "LayoutMillimeters"):
     MILLIMETRES = QgsUnitTypes.LayoutMillimeters
@@ -70,6 +71,7 @@ class ExportLayout(TerrainSketchAlgorithm):
     OUTPUT_PNG = "OUTPUT_PNG"
     OUTPUT_SVG = "OUTPUT_SVG"
     OUTPUT_PDF = "OUTPUT_PDF"
+    EXTENT = "EXTENT"
 
     def name(self):
         return "exportlayout"
@@ -106,7 +108,10 @@ class ExportLayout(TerrainSketchAlgorithm):
             "<p><b>Resolution</b>: dots per inch of the PNG (its size in pixels is the page "
             "size times the resolution) and of anything the PDF has to rasterise.</p>"
             "<p><b>PNG file</b>, <b>SVG file</b>, <b>PDF file</b>: where to write each; leave "
-            "one empty to skip it, but give at least one.</p>")
+            "one empty to skip it, but give at least one.</p>"
+            "<p><b>Map extent</b> (optional, advanced): the part of the drawing to show instead "
+            "of the sketch layout's extent, enlarged to the page's shape in the same way; "
+            "<i>Animate</i> records each frame's so that a frame can be remade alone.</p>")
 
     def initAlgorithm(self, config=None):  # noqa: N802
         common.add(self, QgsProcessingParameterVectorLayer(
@@ -141,6 +146,11 @@ class ExportLayout(TerrainSketchAlgorithm):
                  "no PDF.")):
             common.add(self, QgsProcessingParameterFileDestination(
                 name, self.tr(label), self.tr(filter_), optional=True), self.tr(text))
+        common.add(self, QgsProcessingParameterExtent(
+            self.EXTENT, self.tr("Map extent (default: the sketch layout's)"), optional=True),
+            self.tr("Optional: the part of the drawing to show instead of the sketch layout's "
+                    "extent, enlarged to the page's shape; Animate records each frame's."),
+            is_rarely_changed=True)
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         sketch_layer = self.parameterAsVectorLayer(parameters, self.LAYOUT, context)
@@ -172,6 +182,11 @@ class ExportLayout(TerrainSketchAlgorithm):
             raise QgsProcessingException(self.tr(
                 "No output asked for: give OUTPUT_PNG, OUTPUT_SVG or OUTPUT_PDF (or several)."))
         extent = sketch_layer.extent()
+        if not _is_null(parameters.get(self.EXTENT)) and parameters.get(self.EXTENT) != "":
+            extent = self.parameterAsExtent(parameters, self.EXTENT, context, sketch_layer.crs())
+            if extent.isEmpty():
+                raise QgsProcessingException(self.tr("EXTENT is empty: give a rectangle of "
+                                                     "some width and height, or none."))
         if extent.isEmpty() or sketch_layer.featureCount() == 0:
             raise QgsProcessingException(self.tr(
                 "The sketch layout layer has nothing to draw (no features or an empty extent)."))
@@ -271,3 +286,13 @@ class ExportLayout(TerrainSketchAlgorithm):
                 os.remove(temporary)
         return path
 
+    # ------------------------------------------------------------------ for other algorithms
+
+    def page_layout(self, project, layer, extent, width, height, margin):
+        """The print layout this algorithm exports for ``layer`` alone at ``extent`` (fitted
+        to the page as here); ``terrainsketch:animate`` draws its frames with it."""
+        return self._layout(project, layer, [], extent, width, height, margin)
+
+    def write_png(self, layout, path, dpi):
+        """Export ``layout`` to the PNG ``path`` as this algorithm does (written whole)."""
+        return self._export(QgsLayoutExporter(layout), self.OUTPUT_PNG, path, dpi)

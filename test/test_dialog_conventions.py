@@ -11,10 +11,11 @@ SKETCH_FIRST = ["INPUT", "BAND", "Z_FACTOR", "VIEW", "TOLERANCE_MODE",
                 "TOL_POS_ORTHOGONAL", "DRAW_NEG_ORTHOGONAL", "TOL_NEG_ORTHOGONAL",
                 "DRAW_NEG_PARALLEL", "TOL_NEG_PARALLEL", "VERTICAL_EXAGGERATION",
                 "PROFILE_SEPARATION"]
-# The dialog shows a label over each field; at 900 px wide its panel is about 590 px, some 85
-# characters of the dialog's font; a label does not wrap, so a longer one makes the whole panel
-# scroll sideways (measured on QGIS 3.22 under xvfb, scripts/desktop_screenshots.py).
-LONGEST_LABEL = 64
+# The dialog shows a label over each field; at 900 px wide its panel is 588 px, about 90
+# characters of the dialog's font (6.2 px each, measured on QGIS 3.22 under xvfb,
+# scripts/desktop_screenshots.py); a label does not wrap, so a longer one makes the whole panel
+# scroll sideways.  72 leaves room for wider fonts.
+LONGEST_LABEL = 72
 
 
 def _algorithms(provider):
