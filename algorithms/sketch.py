@@ -28,10 +28,10 @@ from qgis.core import (
 
 from ..core import corecells, rating, sketch, views
 from ..core.errors import Cancelled
+from ..gui import results
 from . import (any_direction, dem_reading, input_guard, rating_input, sketch_parameters,
                style_variants, styles, view_record_store)
 from . import common_parameters as common
-from ..gui import results
 from .base import TerrainSketchAlgorithm
 from .compat import FIELD_DOUBLE, FIELD_INT, FIELD_STRING
 from .common_parameters import TYPE_LABELS  # noqa: F401  (kept importable from here)
