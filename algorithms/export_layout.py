@@ -20,7 +20,6 @@ from qgis.core import (
     QgsProcessing,
     QgsProcessingAlgorithm,
     QgsProcessingException,
-    QgsProcessingParameterDefinition,
     QgsProcessingParameterExtent,
     QgsProcessingParameterFileDestination,
     QgsProcessingParameterMultipleLayers,
@@ -33,6 +32,7 @@ from qgis.core import (
 )
 from qgis.PyQt.QtGui import QColor
 
+from . import common_parameters as common
 from . import styles
 from .base import TerrainSketchAlgorithm, _is_null
 
@@ -44,10 +44,6 @@ if hasattr(Qgis, "ProcessingAlgorithmFlag"):  # QGIS >= 3.36 (and 4, where the o
     NO_THREADING = Qgis.ProcessingAlgorithmFlag.NoThreading
 else:
     NO_THREADING = QgsProcessingAlgorithm.Flag.FlagNoThreading
-if hasattr(Qgis, "ProcessingParameterFlag"):  # QGIS >= 3.36
-    ADVANCED = Qgis.ProcessingParameterFlag.Advanced
-else:
-    ADVANCED = QgsProcessingParameterDefinition.FlagAdvanced
 
 
 def fitted_extent(extent, width, height):
@@ -122,39 +118,48 @@ class ExportLayout(TerrainSketchAlgorithm):
             "<i>Animate</i> records each frame's so that a frame can be remade alone.</p>")
 
     def initAlgorithm(self, config=None):  # noqa: N802
-        self.addParameter(QgsProcessingParameterVectorLayer(
-            self.LAYOUT, self.tr("Sketch layout"), [QgsProcessing.SourceType.TypeVectorLine]))
-        self.addParameter(QgsProcessingParameterMultipleLayers(
+        common.add(self, QgsProcessingParameterVectorLayer(
+            self.LAYOUT, self.tr("Sketch layout"), [QgsProcessing.SourceType.TypeVectorLine]),
+            self.tr("The line layer to print, normally the sketch's layout output; its extent "
+                    "sets what the page shows."))
+        common.add(self, QgsProcessingParameterMultipleLayers(
             self.LAYERS, self.tr("Other layers (drawn beneath the sketch)"),
-            QgsProcessing.SourceType.TypeMapLayer, optional=True))
-        above = QgsProcessingParameterMultipleLayers(
+            QgsProcessing.SourceType.TypeMapLayer, optional=True),
+            self.tr("Optional: more layers in the layout's coordinates, drawn beneath the "
+                    "sketch (the profile lines, a second sketch)."))
+        common.add(self, QgsProcessingParameterMultipleLayers(
             self.LAYERS_ABOVE, self.tr("Layers drawn above the sketch (placed layers)"),
-            QgsProcessing.SourceType.TypeMapLayer, optional=True)
-        if hasattr(above, "setHelp"):
-            above.setHelp(self.tr("Drawn over the sketch with their styles and labels: the "
-                                  "outputs of Place layer into sketch."))
-        self.addParameter(above)
-        for name, label, default, minimum in (
-                (self.WIDTH, "Page width (mm)", 297.0, 10.0),
-                (self.HEIGHT, "Page height (mm)", 210.0, 10.0),
-                (self.MARGIN, "Margin (mm)", 10.0, 0.0)):
-            self.addParameter(QgsProcessingParameterNumber(
+            QgsProcessing.SourceType.TypeMapLayer, optional=True),
+            self.tr("Optional: layers drawn over the sketch with their styles and labels, e.g. "
+                    "the outputs of Place layer into sketch."))
+        for name, label, default, minimum, text in (
+                (self.WIDTH, "Page width (mm)", 297.0, 10.0, "The page's width in millimetres."),
+                (self.HEIGHT, "Page height (mm)", 210.0, 10.0,
+                 "The page's height in millimetres."),
+                (self.MARGIN, "Margin (mm)", 10.0, 0.0,
+                 "The white margin around the drawing, in millimetres.")):
+            common.add(self, QgsProcessingParameterNumber(
                 name, self.tr(label), type=QgsProcessingParameterNumber.Type.Double,
-                defaultValue=default, minValue=minimum))
-        self.addParameter(QgsProcessingParameterNumber(
+                defaultValue=default, minValue=minimum), self.tr(text))
+        common.add(self, QgsProcessingParameterNumber(
             self.DPI, self.tr("Resolution (dots per inch)"),
             type=QgsProcessingParameterNumber.Type.Integer, defaultValue=300, minValue=30,
-            maxValue=2400))
-        for name, label, filter_ in (
-                (self.OUTPUT_PNG, "PNG file", "PNG files (*.png)"),
-                (self.OUTPUT_SVG, "SVG file", "SVG files (*.svg)"),
-                (self.OUTPUT_PDF, "PDF file", "PDF files (*.pdf)")):
-            self.addParameter(QgsProcessingParameterFileDestination(
-                name, self.tr(label), self.tr(filter_), optional=True))
-        extent = QgsProcessingParameterExtent(
-            self.EXTENT, self.tr("Map extent (default: the sketch layout's)"), optional=True)
-        extent.setFlags(extent.flags() | ADVANCED)
-        self.addParameter(extent)
+            maxValue=2400), self.tr("Dots per inch of the PNG and of anything the PDF has to "
+                                    "rasterise."))
+        for name, label, filter_, text in (
+                (self.OUTPUT_PNG, "PNG file", "PNG files (*.png)", "A picture for the screen "
+                 "or a document; empty: no PNG."),
+                (self.OUTPUT_SVG, "SVG file", "SVG files (*.svg)", "Vectors to edit in an "
+                 "illustration program; empty: no SVG."),
+                (self.OUTPUT_PDF, "PDF file", "PDF files (*.pdf)", "Vectors for print; empty: "
+                 "no PDF.")):
+            common.add(self, QgsProcessingParameterFileDestination(
+                name, self.tr(label), self.tr(filter_), optional=True), self.tr(text))
+        common.add(self, QgsProcessingParameterExtent(
+            self.EXTENT, self.tr("Map extent (default: the sketch layout's)"), optional=True),
+            self.tr("Optional: the part of the drawing to show instead of the sketch layout's "
+                    "extent, enlarged to the page's shape; Animate records each frame's."),
+            is_rarely_changed=True)
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         sketch_layer = self.parameterAsVectorLayer(parameters, self.LAYOUT, context)
