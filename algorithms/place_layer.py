@@ -25,7 +25,6 @@ from qgis.core import (
     QgsProcessing,
     QgsProcessingException,
     QgsProcessingMultiStepFeedback,
-    QgsProcessingParameterDefinition,
     QgsProcessingParameterEnum,
     QgsProcessingParameterFeatureSink,
     QgsProcessingParameterFeatureSource,
@@ -38,6 +37,7 @@ from qgis.core import (
 )
 
 from ..core import placement, view_record
+from . import common_parameters as common
 from . import dem_reading, geometry_arrays, input_guard, placement_styles, view_record_store
 from .base import TerrainSketchAlgorithm
 from .compat import FIELD_BOOL
@@ -45,23 +45,6 @@ from .gdal_access import no_new_sidecars, source_path
 
 ELEVATION_LABELS = ("The DEM's surface", "The feature's own z", "The DEM's plus HEIGHT_OFFSET")
 HIDDEN_LABELS = ("Drop them", "Keep them with visible = false")
-
-
-def set_help(definition, text):
-    if hasattr(definition, "setHelp"):  # QGIS >= 3.16
-        definition.setHelp(text)
-    return definition
-
-
-def advanced(definition):
-    try:
-        from qgis.core import Qgis
-
-        flag = Qgis.ProcessingParameterFlag.Advanced
-    except AttributeError:
-        flag = QgsProcessingParameterDefinition.FlagAdvanced
-    definition.setFlags(definition.flags() | flag)
-    return definition
 
 
 def panorama_frame(record, dem, valid):
@@ -150,36 +133,38 @@ class PlaceLayer(TerrainSketchAlgorithm):
             "drawn above).</p>")
 
     def initAlgorithm(self, config=None):  # noqa: N802
-        self.addParameter(set_help(QgsProcessingParameterVectorLayer(
+        self.addParameter(common.with_help(QgsProcessingParameterVectorLayer(
             self.SKETCH, self.tr("Sketch layout (OUTPUT_LAYOUT of Sketch terrain)"),
             [QgsProcessing.SourceType.TypeVectorLine]),
             self.tr("The layout the layer is placed into; it records its view.")))
-        self.addParameter(set_help(QgsProcessingParameterFeatureSource(
+        self.addParameter(common.with_help(QgsProcessingParameterFeatureSource(
             self.INPUT, self.tr("Layer to place"),
             [QgsProcessing.SourceType.TypeVectorAnyGeometry]),
             self.tr("Points, lines or polygons, in any CRS.")))
-        self.addParameter(advanced(set_help(QgsProcessingParameterRasterLayer(
+        self.addParameter(common.advanced(common.with_help(QgsProcessingParameterRasterLayer(
             self.DEM, self.tr("DEM (if it has moved since the sketch was drawn)"),
             optional=True),
             self.tr("Empty: the DEM the layout records."))))
-        self.addParameter(set_help(QgsProcessingParameterEnum(
+        self.addParameter(common.with_help(QgsProcessingParameterEnum(
             self.ELEVATION, self.tr("Elevation"),
             options=[self.tr(label) for label in ELEVATION_LABELS], defaultValue=0),
             self.tr("Where the features lie in height.")))
-        self.addParameter(set_help(QgsProcessingParameterNumber(
+        self.addParameter(common.with_help(QgsProcessingParameterNumber(
             self.HEIGHT_OFFSET, self.tr("Height offset (metres; Elevation 2)"),
             type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0),
             self.tr("Added to the DEM's elevation with Elevation 2.")))
-        self.addParameter(set_help(QgsProcessingParameterEnum(
+        self.addParameter(common.with_help(QgsProcessingParameterEnum(
             self.HIDDEN, self.tr("Hidden parts"),
             options=[self.tr(label) for label in HIDDEN_LABELS], defaultValue=0),
             self.tr("Drop what the terrain hides, or keep it with visible = false.")))
-        self.addParameter(set_help(QgsProcessingParameterField(
+        self.addParameter(common.with_help(QgsProcessingParameterField(
             self.LABEL_FIELD, self.tr("Label field (points)"), parentLayerParameterName=self.INPUT,
             optional=True),
             self.tr("Points get labels of this field above them; hidden points none.")))
-        self.addParameter(QgsProcessingParameterFeatureSink(
-            self.OUTPUT, self.tr("Placed layer")))
+        self.addParameter(common.with_help(QgsProcessingParameterFeatureSink(
+            self.OUTPUT, self.tr("Placed layer")),
+            self.tr("The placed features in the layout's coordinates: the input's fields plus "
+                    "visible; draw it above the sketch.")))
 
     # ------------------------------------------------------------------ processing
 

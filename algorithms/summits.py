@@ -78,11 +78,15 @@ class Summits(TerrainSketchAlgorithm):
 
     def initAlgorithm(self, config=None):  # noqa: N802
         common.add_dem_parameters(self, metric=False, rating_input=False)
-        self.addParameter(QgsProcessingParameterNumber(
+        common.add(self, QgsProcessingParameterNumber(
             self.MIN_PROMINENCE, self.tr("Minimum prominence (metres)"),
-            type=QgsProcessingParameterNumber.Type.Double, defaultValue=50.0, minValue=0.0))
-        self.addParameter(QgsProcessingParameterFeatureSink(
-            self.OUTPUT, self.tr("Summits"), QgsProcessing.SourceType.TypeVectorPoint))
+            type=QgsProcessingParameterNumber.Type.Double, defaultValue=50.0, minValue=0.0),
+            self.tr("Summits less prominent than this (their height above the highest col "
+                    "towards higher ground) are left out; 0 keeps every summit."), decimals=1)
+        common.add(self, QgsProcessingParameterFeatureSink(
+            self.OUTPUT, self.tr("Summits"), QgsProcessing.SourceType.TypeVectorPoint),
+            self.tr("Points at the summits' cells in the DEM's CRS, with elevation, prominence "
+                    "and rank (1 = most prominent)."))
         self.addOutput(QgsProcessingOutputNumber(self.N_SUMMITS, self.tr("Summits found")))
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
