@@ -20,7 +20,6 @@ from qgis.core import (
     QgsProcessing,
     QgsProcessingAlgorithm,
     QgsProcessingException,
-    QgsProcessingParameterDefinition,
     QgsProcessingParameterExtent,
     QgsProcessingParameterFileDestination,
     QgsProcessingParameterMultipleLayers,
@@ -33,6 +32,7 @@ from qgis.core import (
 )
 from qgis.PyQt.QtGui import QColor
 
+from . import common_parameters as common
 from . import styles
 from .base import TerrainSketchAlgorithm, _is_null
 
@@ -44,10 +44,6 @@ if hasattr(Qgis, "ProcessingAlgorithmFlag"):  # QGIS >= 3.36 (and 4, where the o
     NO_THREADING = Qgis.ProcessingAlgorithmFlag.NoThreading
 else:
     NO_THREADING = QgsProcessingAlgorithm.Flag.FlagNoThreading
-if hasattr(Qgis, "ProcessingParameterFlag"):  # QGIS >= 3.36
-    ADVANCED = Qgis.ProcessingParameterFlag.Advanced
-else:
-    ADVANCED = QgsProcessingParameterDefinition.FlagAdvanced
 
 
 def fitted_extent(extent, width, height):
@@ -68,6 +64,7 @@ class ExportLayout(TerrainSketchAlgorithm):
     ICON = "exportlayout.svg"
     LAYOUT = "LAYOUT"
     LAYERS = "LAYERS"
+    LAYERS_ABOVE = "LAYERS_ABOVE"
     WIDTH = "WIDTH"
     HEIGHT = "HEIGHT"
     MARGIN = "MARGIN"
@@ -105,6 +102,9 @@ class ExportLayout(TerrainSketchAlgorithm):
             "<p><b>Other layers</b> (optional): more layers drawn beneath the sketch, e.g. "
             "the <i>Profile lines</i> baseline or a second sketch, in the sketch layout's "
             "coordinates.</p>"
+            "<p><b>Layers drawn above</b> (optional): layers drawn over the sketch with their "
+            "styles and labels, e.g. the output of <i>Place layer into sketch</i> (summits, "
+            "rivers, contours placed into it); the first listed on top.</p>"
             "<p><b>Page width</b> and <b>Page height</b>, in millimetres (A4 landscape: 297 x "
             "210), and the white <b>Margin</b> around the drawing, in millimetres. The "
             "strokes keep their width in millimetres, so a larger page gives a finer "
@@ -118,32 +118,48 @@ class ExportLayout(TerrainSketchAlgorithm):
             "<i>Animate</i> records each frame's so that a frame can be remade alone.</p>")
 
     def initAlgorithm(self, config=None):  # noqa: N802
-        self.addParameter(QgsProcessingParameterVectorLayer(
-            self.LAYOUT, self.tr("Sketch layout"), [QgsProcessing.SourceType.TypeVectorLine]))
-        self.addParameter(QgsProcessingParameterMultipleLayers(
+        common.add(self, QgsProcessingParameterVectorLayer(
+            self.LAYOUT, self.tr("Sketch layout"), [QgsProcessing.SourceType.TypeVectorLine]),
+            self.tr("The line layer to print, normally the sketch's layout output; its extent "
+                    "sets what the page shows."))
+        common.add(self, QgsProcessingParameterMultipleLayers(
             self.LAYERS, self.tr("Other layers (drawn beneath the sketch)"),
-            QgsProcessing.SourceType.TypeMapLayer, optional=True))
-        for name, label, default, minimum in (
-                (self.WIDTH, "Page width (mm)", 297.0, 10.0),
-                (self.HEIGHT, "Page height (mm)", 210.0, 10.0),
-                (self.MARGIN, "Margin (mm)", 10.0, 0.0)):
-            self.addParameter(QgsProcessingParameterNumber(
+            QgsProcessing.SourceType.TypeMapLayer, optional=True),
+            self.tr("Optional: more layers in the layout's coordinates, drawn beneath the "
+                    "sketch (the profile lines, a second sketch)."))
+        common.add(self, QgsProcessingParameterMultipleLayers(
+            self.LAYERS_ABOVE, self.tr("Layers drawn above the sketch (placed layers)"),
+            QgsProcessing.SourceType.TypeMapLayer, optional=True),
+            self.tr("Optional: layers drawn over the sketch with their styles and labels, e.g. "
+                    "the outputs of Place layer into sketch."))
+        for name, label, default, minimum, text in (
+                (self.WIDTH, "Page width (mm)", 297.0, 10.0, "The page's width in millimetres."),
+                (self.HEIGHT, "Page height (mm)", 210.0, 10.0,
+                 "The page's height in millimetres."),
+                (self.MARGIN, "Margin (mm)", 10.0, 0.0,
+                 "The white margin around the drawing, in millimetres.")):
+            common.add(self, QgsProcessingParameterNumber(
                 name, self.tr(label), type=QgsProcessingParameterNumber.Type.Double,
-                defaultValue=default, minValue=minimum))
-        self.addParameter(QgsProcessingParameterNumber(
+                defaultValue=default, minValue=minimum), self.tr(text))
+        common.add(self, QgsProcessingParameterNumber(
             self.DPI, self.tr("Resolution (dots per inch)"),
             type=QgsProcessingParameterNumber.Type.Integer, defaultValue=300, minValue=30,
-            maxValue=2400))
-        for name, label, filter_ in (
-                (self.OUTPUT_PNG, "PNG file", "PNG files (*.png)"),
-                (self.OUTPUT_SVG, "SVG file", "SVG files (*.svg)"),
-                (self.OUTPUT_PDF, "PDF file", "PDF files (*.pdf)")):
-            self.addParameter(QgsProcessingParameterFileDestination(
-                name, self.tr(label), self.tr(filter_), optional=True))
-        extent = QgsProcessingParameterExtent(
-            self.EXTENT, self.tr("Map extent (default: the sketch layout's)"), optional=True)
-        extent.setFlags(extent.flags() | ADVANCED)
-        self.addParameter(extent)
+            maxValue=2400), self.tr("Dots per inch of the PNG and of anything the PDF has to "
+                                    "rasterise."))
+        for name, label, filter_, text in (
+                (self.OUTPUT_PNG, "PNG file", "PNG files (*.png)", "A picture for the screen "
+                 "or a document; empty: no PNG."),
+                (self.OUTPUT_SVG, "SVG file", "SVG files (*.svg)", "Vectors to edit in an "
+                 "illustration program; empty: no SVG."),
+                (self.OUTPUT_PDF, "PDF file", "PDF files (*.pdf)", "Vectors for print; empty: "
+                 "no PDF.")):
+            common.add(self, QgsProcessingParameterFileDestination(
+                name, self.tr(label), self.tr(filter_), optional=True), self.tr(text))
+        common.add(self, QgsProcessingParameterExtent(
+            self.EXTENT, self.tr("Map extent (default: the sketch layout's)"), optional=True),
+            self.tr("Optional: the part of the drawing to show instead of the sketch layout's "
+                    "extent, enlarged to the page's shape; Animate records each frame's."),
+            is_rarely_changed=True)
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         sketch_layer = self.parameterAsVectorLayer(parameters, self.LAYOUT, context)
@@ -152,6 +168,10 @@ class ExportLayout(TerrainSketchAlgorithm):
         others = [layer for layer in
                   self.parameterAsLayerList(parameters, self.LAYERS, context) or []
                   if layer is not None and layer.id() != sketch_layer.id()]
+        above = [layer for layer in
+                 self.parameterAsLayerList(parameters, self.LAYERS_ABOVE, context) or []
+                 if layer is not None and layer.id() != sketch_layer.id()]
+        others = [layer for layer in others if layer.id() not in {a.id() for a in above}]
         width, height, margin = (self.parameterAsDouble(parameters, name, context)
                                  for name in (self.WIDTH, self.HEIGHT, self.MARGIN))
         dpi = self.parameterAsInt(parameters, self.DPI, context)
@@ -185,9 +205,10 @@ class ExportLayout(TerrainSketchAlgorithm):
                 "The sketch layout layer has nothing to draw (no features or an empty extent)."))
 
         project = context.project() or QgsProject.instance()
-        for layer in [sketch_layer] + others:
+        for layer in [sketch_layer] + others + above:
             self._ensure_style(layer, project, feedback)
-        layout = self._layout(project, sketch_layer, others, extent, width, height, margin)
+        layout = self._layout(project, sketch_layer, others, extent, width, height, margin,
+                              above)
         exporter = QgsLayoutExporter(layout)
         written = {}
         try:
@@ -217,7 +238,8 @@ class ExportLayout(TerrainSketchAlgorithm):
             feedback.pushInfo(self.tr("{0}: no saved style, drawn with the thesis's "
                                       "symbolism.").format(layer.name()))
 
-    def _layout(self, project, sketch_layer, others, extent, width, height, margin):
+    def _layout(self, project, sketch_layer, others, extent, width, height, margin,
+                above=()):
         layout = QgsPrintLayout(project)
         layout.initializeDefaults()
         page = layout.pageCollection().page(0)
@@ -232,7 +254,7 @@ class ExportLayout(TerrainSketchAlgorithm):
         item.attemptMove(QgsLayoutPoint(margin, margin, MILLIMETRES))
         item.attemptResize(QgsLayoutSize(width - 2 * margin, height - 2 * margin, MILLIMETRES))
         item.setCrs(sketch_layer.crs())
-        item.setLayers([sketch_layer] + others)  # the first is drawn on top
+        item.setLayers(list(above) + [sketch_layer] + others)  # the first is drawn on top
         item.setKeepLayerSet(True)
         # The extent enlarged to the map's shape: setExtent then keeps the map's size.
         item.setExtent(fitted_extent(extent, width - 2 * margin, height - 2 * margin))

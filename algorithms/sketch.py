@@ -29,10 +29,11 @@ from qgis.core import (
 )
 from qgis.PyQt import sip
 
-from ..core import azimuth, corecells, rating, sketch, views
+from ..core import corecells, rating, sketch, views
 from ..core.errors import Cancelled
+from ..gui import results
 from . import (any_direction, dem_reading, geopackage_bulk, input_guard, outputs, rating_input,
-               style_variants, styles, view_record_store)
+               sketch_parameters, style_variants, styles, view_record_store)
 from . import common_parameters as common
 from .base import TerrainSketchAlgorithm
 from .compat import FIELD_DOUBLE, FIELD_INT, FIELD_STRING
@@ -81,6 +82,7 @@ class Sketch(TerrainSketchAlgorithm):
         self._dest_ids = []
         self._renderer_for = styles.sketch_renderer_for
         self._view_text = ""
+        self._desktop_names = ("", "")
 
     def name(self):
         return "sketch"
@@ -124,21 +126,34 @@ class Sketch(TerrainSketchAlgorithm):
         # Shared with corecells and the other tools, so names and defaults always agree.
         common.add_dem_parameters(self)
         common.add_core_cell_parameters(self)
-        self.addParameter(QgsProcessingParameterEnum(
+        common.add(self, QgsProcessingParameterEnum(
             self.SIMPLIFY_METHOD, self.tr("Simplify strokes with"),
             options=[self.tr("Visvalingam (area)"), self.tr("Douglas-Peucker (distance)")],
-            defaultValue=0))
-        self.addParameter(QgsProcessingParameterNumber(
+            defaultValue=0), self.tr(
+            "How the strokes' vertices are thinned when the simplification tolerance is above "
+            "0: Visvalingam (the tolerance is an area) or Douglas-Peucker (a distance)."),
+            is_rarely_changed=True)
+        common.add(self, QgsProcessingParameterNumber(
             self.SIMPLIFY_TOLERANCE, self.tr("Stroke simplification tolerance (0 = off)"),
-            type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0))
+            type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0),
+            self.tr("In layout units (square units for Visvalingam): thins the strokes' "
+                    "vertices for small drawings; strokes keep their ends and stay on their "
+                    "profiles. 0 keeps every vertex."), is_rarely_changed=True, decimals=3)
         common.add_layout_parameters(self)
-        self.addParameter(QgsProcessingParameterBoolean(
-            self.HORIZON, self.tr("Draw the horizon"), defaultValue=True))
-        self.addParameter(QgsProcessingParameterFeatureSink(
+        common.add(self, QgsProcessingParameterBoolean(
+            self.HORIZON, self.tr("Draw the horizon"), defaultValue=True),
+            self.tr("Adds the most distant profile, as far as it is visible."),
+            is_rarely_changed=True)
+        common.add(self, QgsProcessingParameterFeatureSink(
             self.OUTPUT_STROKES, self.tr("Strokes on the map"),
-            QgsProcessing.SourceType.TypeVectorLine))
-        self.addParameter(QgsProcessingParameterFeatureSink(
-            self.OUTPUT_LAYOUT, self.tr("Sketch layout"), QgsProcessing.SourceType.TypeVectorLine))
+            QgsProcessing.SourceType.TypeVectorLine), self.tr(
+            "The p-strokes along their rows or columns: 3-D lines in the DEM's CRS, tagged by "
+            "stroke_type."))
+        common.add(self, QgsProcessingParameterFeatureSink(
+            self.OUTPUT_LAYOUT, self.tr("Sketch layout"), QgsProcessing.SourceType.TypeVectorLine),
+            self.tr("The vertical-oblique drawing with hidden parts clipped away, in the DEM's "
+                    "CRS (a UTM zone for a geographic DEM). In QGIS it also gets a print "
+                    "layout of its own (Project > Layouts)."))
         for i, key in enumerate(corecells.TYPE_KEYS):
             for stat, what in STAT_NAMES:
                 self.addOutput(QgsProcessingOutputNumber(
@@ -147,22 +162,32 @@ class Sketch(TerrainSketchAlgorithm):
         # Beyond the thesis (issue 6).  Optional, so that runs and models that do not name
         # them keep working (qgis_process 3.22 rejects a missing non-optional parameter).
         view = self.parameterDefinition(self.VIEW)
-        view.setOptions(view.options() + [self.tr("Any direction (AZIMUTH)")])
-        self.addParameter(QgsProcessingParameterNumber(
-            self.AZIMUTH, self.tr("Azimuth of the viewer (degrees clockwise from north; "
-                                  "VIEW 'Any direction')"),
+        view.setOptions(view.options() + [self.tr("Any direction (Azimuth, in Advanced)")])
+        common.with_help(view, getattr(view, "help", str)() + " " + self.tr(
+            "Any direction: the viewer looks from the Azimuth (among the Advanced parameters); "
+            "the DEM is resampled across that line of sight and rated anew."))
+        common.add(self, QgsProcessingParameterNumber(
+            self.AZIMUTH, self.tr("Azimuth for 'Any direction' (degrees)"),
             type=QgsProcessingParameterNumber.Type.Double, defaultValue=180.0, minValue=0.0,
-            maxValue=360.0, optional=True))
-        self.addParameter(QgsProcessingParameterEnum(
+            maxValue=360.0, optional=True), self.tr(
+            "With View from 'Any direction': where the viewer looks from, in degrees "
+            "clockwise from north (180 from the south, 225 from the south-west)."),
+            is_rarely_changed=True, decimals=1)
+        common.add(self, QgsProcessingParameterEnum(
             self.DEPTH_CUEING, self.tr("Depth cueing (adds the field 'depth')"),
             options=[self.tr("Off"), self.tr("Lighter and thinner with distance"),
                      self.tr("Lighter with distance"), self.tr("Thinner with distance")],
-            defaultValue=0, optional=True))
+            defaultValue=0, optional=True), self.tr(
+            "Strokes lighter and/or thinner with distance: both outputs get a field depth (0 "
+            "at the front, 1 at the back) and a data-defined style reading it."),
+            is_rarely_changed=True)
         common.add_depth_detail_parameter(self)  # shared with corecells: it moves core cells
-        self.addParameter(QgsProcessingParameterEnum(
+        common.add(self, QgsProcessingParameterEnum(
             self.NEG_PARALLEL_SYMBOL, self.tr("Symbol of -parallel strokes"),
             options=[self.tr("Solid line"), self.tr("Short vertical ticks (appendix C.3)")],
-            defaultValue=0, optional=True))
+            defaultValue=0, optional=True), self.tr(
+            "A solid line, as the thesis's sketches, or rows of short vertical ticks (its "
+            "appendix C.3)."), is_rarely_changed=True)
 
     # ------------------------------------------------------------------ processing
 
@@ -180,6 +205,7 @@ class Sketch(TerrainSketchAlgorithm):
                         "metres, 0.3048 for feet).").format(z_factor))
         params = self._sketch_params(parameters, context)
         rotated, cueing = self._beyond_the_thesis(parameters, context, params)
+        self._desktop_names = results.sketch_names(dem_layer.name(), self._settings.view_name())
 
         dem, valid, info, row_spacing, col_spacing = dem_reading.prepare_dem(
             dem_layer, band, z_factor, feedback)
@@ -306,52 +332,26 @@ class Sketch(TerrainSketchAlgorithm):
 
     def postProcessAlgorithm(self, context, feedback):  # noqa: N802
         styles.style_outputs(self._dest_ids, context, feedback, self._renderer_for)
+        # In the desktop: one layer group and a print layout (nothing happens headless).
+        strokes_id, layout_id = self._dest_ids
+        results.present(context, layout_id, [layout_id, strokes_id], *self._desktop_names,
+                        feedback=feedback)
         return {}
 
     # ------------------------------------------------------------------ helpers
 
     def _sketch_params(self, parameters, context):
-        choices = common.read_core_cell_choices(self, parameters, context)
-        vertical_exaggeration, separation, simplify_tolerance = common.read_non_negative(
-            self, parameters, context, self.VERTICAL_EXAGGERATION, self.PROFILE_SEPARATION,
-            self.SIMPLIFY_TOLERANCE)
-        return choices.sketch_params(
-            vertical_exaggeration=vertical_exaggeration, separation=separation,
-            horizon=self.parameterAsBoolean(parameters, self.HORIZON, context),
-            simplify_method=self.parameterAsEnum(parameters, self.SIMPLIFY_METHOD, context),
-            simplify_tolerance=simplify_tolerance)
+        # One reader for the algorithm and the sketch designer (sketch_parameters).
+        self._settings = sketch_parameters.read(self, parameters, context)
+        return self._settings.params
 
     def _beyond_the_thesis(self, parameters, context, params):
         """Issue 6's parameters: (azimuth of a rotated view or None, depth cueing option);
-        sets params' view for a cardinal azimuth and its depth-dependent detail, and the
-        outputs' style."""
-        params.depth_detail = common.read_depth_detail(self, parameters, context)
-        return (self._view_direction(parameters, context, params),
-                self._style_options(parameters, context))
-
-    def _optional_double(self, parameters, name, context, default):
-        if parameters.get(name) is None:
-            return default
-        return self.parameterAsDouble(parameters, name, context)
-
-    def _view_direction(self, parameters, context, params):
-        """The azimuth of a rotated view, or None for the four sides (a cardinal AZIMUTH with
-        VIEW 4 becomes that side's view: no resampling, and RATING applies)."""
-        self._view_text = ""
-        if params.view != self.ANY_DIRECTION:
-            return None
-        value = self._optional_double(parameters, self.AZIMUTH, context, 180.0)
-        if not (math.isfinite(value) and 0.0 <= value <= 360.0):
-            raise QgsProcessingException(self.tr(
-                "AZIMUTH must be between 0 and 360 degrees (clockwise from north, the direction "
-                "the viewer looks from), not {0}.").format(value))
-        side = azimuth.cardinal_view(value)
-        if side is not None:
-            params.view = side
-            return None
-        self._view_text = self.tr("View from azimuth {0:g} degrees").format(value)
-        params.view = views.SOUTH  # of the rotated grid
-        return azimuth.normalise(value)
+        sets the outputs' style and the view's text for the log."""
+        azimuth_deg = self._settings.azimuth
+        self._view_text = "" if azimuth_deg is None else self.tr(
+            "View from azimuth {0:g} degrees").format(azimuth_deg)
+        return azimuth_deg, self._style_options(parameters, context)
 
     def _style_options(self, parameters, context):
         cueing = (self.parameterAsEnum(parameters, self.DEPTH_CUEING, context)
