@@ -9,7 +9,8 @@ Prints a table:
   3. a sketch from a cached rating of the 1000 x 1000 DEM (strokes, layout, hidden lines)
      against PyPI ``ridge_map`` drawing the same DEM's 1000 profiles to an SVG;
   4. how rating time grows with size (250 ... 4000 cells a side), with the fitted exponent.
-Absolute times depend on the machine and its load; the ratios much less.
+Absolute times depend on the machine and its load; the ratios much less.  Then
+bench_end_to_end.py (the algorithms through processing.run, issue 15).
 
 DEMs: a crop of the SRTM tile ../shared/data/real/N44W072.hgt (1000 x 1000) and the Alps
 mosaic N43E006_N43E007_mosaic.tif mirrored into 4000 x 4000 when ../shared/data exists;
@@ -296,3 +297,7 @@ def main():
 
 if __name__ == "__main__":
     main()
+    # End to end through processing.run (bench_end_to_end.py), in a process of its own: it
+    # starts QGIS.
+    sys.exit(subprocess.call([sys.executable, str(REPO / "bench" / "bench_end_to_end.py")]
+                             + [arg for arg in sys.argv[1:] if arg == "--quick"]))
