@@ -9,6 +9,7 @@ import math
 import os
 import queue
 import threading
+import time
 import traceback
 
 import numpy as np
@@ -160,6 +161,8 @@ class RateCells(TerrainSketchAlgorithm):
 
         driver, temporary = self._create_target(destination)
         writer = None
+        self._timing = {"read": 0.0, "rate": 0.0}
+        started = time.perf_counter()
         try:
             dataset = self._create(driver, temporary, layer, info, metric, z_factor, band)
             # GDAL encodes and writes one strip while the next is read and rated.
@@ -195,6 +198,11 @@ class RateCells(TerrainSketchAlgorithm):
             if isinstance(error, Cancelled):
                 raise QgsProcessingException(self.tr("Cancelled")) from None
             raise
+        feedback.pushInfo(self.tr(
+            "Read the DEM in {0:.2f} s, rated it in {1:.2f} s on {2} thread(s), wrote the "
+            "ratings in {3:.2f} s (in a thread of its own, beside the rating): {4:.2f} s in "
+            "all.").format(self._timing["read"], self._timing["rate"], threads,
+                           writer.busy_seconds, time.perf_counter() - started))
         feedback.pushInfo(self.tr("Wrote {0}").format(destination))
         feedback.setProgress(100)
         return {self.OUTPUT: destination}
@@ -217,12 +225,16 @@ class RateCells(TerrainSketchAlgorithm):
         for r0, n in _strips(height, width, out_band.GetBlockSize()[1]):
             if feedback.isCanceled():
                 raise Cancelled()
+            clock = time.perf_counter()
             dem, valid = dem_reading.read_band(layer, band, window=(r0, 0, n, width))
             summary.add(dem, valid)
+            self._timing["read"] += time.perf_counter() - clock
+            clock = time.perf_counter()
             rated = rating.rate_profiles(
                 dem, valid, metric, spacing=row_spacing[r0:r0 + n], z_factor=z_factor,
                 progress=_progress(feedback, 0.0, r0, n, height), kernel=kernel,
                 threads=threads)
+            self._timing["rate"] += time.perf_counter() - clock
             del dem, valid  # rate_profiles gives NaN where the DEM has none
             writer.write(out_band, rated, 0, r0)
         return summary
@@ -235,11 +247,15 @@ class RateCells(TerrainSketchAlgorithm):
         for c0, n in _strips(width, height, out_band.GetBlockSize()[0]):
             if feedback.isCanceled():
                 raise Cancelled()
+            clock = time.perf_counter()
             dem, valid = dem_reading.read_band(layer, band, window=(0, c0, height, n))
+            self._timing["read"] += time.perf_counter() - clock
+            clock = time.perf_counter()
             rated = rating.rate_profiles(
                 dem.T, valid.T, metric, spacing=col_spacing, z_factor=z_factor,
                 progress=_progress(feedback, 0.5, c0, n, width), kernel=kernel,
                 threads=threads)
+            self._timing["rate"] += time.perf_counter() - clock
             del dem, valid
             writer.write(out_band, np.ascontiguousarray(rated.T), c0, 0)
 
@@ -339,6 +355,7 @@ class _StripWriter:
         self._dataset = dataset
         self._queue = queue.Queue(maxsize=1)
         self._error = None
+        self.busy_seconds = 0.0  # writing, in the writer's thread
         self._thread = threading.Thread(target=self._run, name="terrain-sketch-writer",
                                         daemon=True)
         self._thread.start()
@@ -349,10 +366,12 @@ class _StripWriter:
             if item is None:
                 return
             if self._error is None:
+                clock = time.perf_counter()
                 try:
                     self._write_strip(*item, self._dataset)
                 except BaseException as error:  # noqa: BLE001 -- raised in the main thread
                     self._error = error
+                self.busy_seconds += time.perf_counter() - clock
 
     def write(self, band, values, xoff, yoff):
         self._raise()
