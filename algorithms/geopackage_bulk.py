@@ -22,7 +22,6 @@ WKB_LINESTRING, WKB_LINESTRING_Z = 2, 1002  # ISO WKB type codes
 # GeoPackage binary header flags: little-endian (bit 0), envelope [minx, maxx, miny, maxy]
 # (envelope code 1 in bits 1-3).
 _FLAGS = 0b011
-_HEADER = 8 + 32  # magic, version, flags, srs_id; then the envelope
 
 
 class BulkUnavailable(Exception):
@@ -35,7 +34,8 @@ def line_blobs(coords, offsets, srs_id=None):
 
     coords: (N, 2) or (N, 3) vertices of all lines, line i being coords[offsets[i]:offsets[i+1]].
     Returns (blobs, envelopes): a list of bytes, one per line, and (lines, 4) envelopes
-    [min_x, max_x, min_y, max_y]."""
+    [min_x, max_x, min_y, max_y].  Each blob is its line's header (one packed record of all
+    the lines' headers) followed by its stretch of the vertices' bytes: two slices a line."""
     coords = np.ascontiguousarray(coords, dtype="<f8")
     offsets = np.asarray(offsets, dtype=np.int64)
     n_lines = offsets.size - 1
@@ -43,38 +43,31 @@ def line_blobs(coords, offsets, srs_id=None):
         return [], np.zeros((0, 4))
     dims = coords.shape[1]
     counts = np.diff(offsets)
-    header = 0 if srs_id is None else _HEADER
-    sizes = header + 9 + 8 * dims * counts
-    starts = np.concatenate(([0], np.cumsum(sizes)))
-    buf = np.zeros(int(starts[-1]), dtype=np.uint8)
-    first = starts[:-1]
-    envelopes = np.empty((n_lines, 4))
+    envelopes = np.full((n_lines, 4), np.nan)
     has_points = counts > 0
     starts_of = offsets[:-1][has_points]
     for k, (column, reduce) in enumerate(((0, np.minimum), (0, np.maximum),
                                           (1, np.minimum), (1, np.maximum))):
-        envelopes[:, k] = np.nan
         envelopes[has_points, k] = reduce.reduceat(coords[:, column], starts_of)
+    fields = [("order", "u1"), ("type", "<u4"), ("count", "<u4")]
     if srs_id is not None:
-        head = np.zeros((n_lines, 8), dtype=np.uint8)
-        head[:, 0:2] = (ord("G"), ord("P"))
-        head[:, 3] = _FLAGS
-        head[:, 4:8] = np.frombuffer(np.array([srs_id], dtype="<i4").tobytes(), dtype=np.uint8)
-        buf[first[:, None] + np.arange(8)] = head
-        buf[first[:, None] + 8 + np.arange(32)] = \
-            np.ascontiguousarray(envelopes, dtype="<f8").view(np.uint8).reshape(-1, 32)
-    wkb = first + header
-    buf[wkb] = 1  # little-endian
-    type_and_count = np.empty((n_lines, 2), dtype="<u4")
-    type_and_count[:, 0] = WKB_LINESTRING_Z if dims == 3 else WKB_LINESTRING
-    type_and_count[:, 1] = counts
-    buf[wkb[:, None] + 1 + np.arange(8)] = type_and_count.view(np.uint8).reshape(-1, 8)
-    vertex = np.arange(offsets[-1]) - np.repeat(offsets[:-1], counts)
-    at = np.repeat(wkb + 9, counts) + 8 * dims * vertex
-    buf[at[:, None] + np.arange(8 * dims)] = coords.view(np.uint8).reshape(-1, 8 * dims)
-    raw = buf.tobytes()
-    bounds = starts.tolist()
-    return [raw[a:b] for a, b in zip(bounds[:-1], bounds[1:])], envelopes
+        fields = [("magic", "S2"), ("version", "u1"), ("flags", "u1"), ("srs_id", "<i4"),
+                  ("envelope", "<f8", (4,))] + fields
+    header = np.zeros(n_lines, dtype=np.dtype(fields))  # packed: no padding between fields
+    if srs_id is not None:
+        header["magic"] = b"GP"
+        header["flags"] = _FLAGS
+        header["srs_id"] = srs_id
+        header["envelope"] = envelopes
+    header["order"] = 1  # little-endian
+    header["type"] = WKB_LINESTRING_Z if dims == 3 else WKB_LINESTRING
+    header["count"] = counts
+    heads = header.tobytes()
+    size = header.dtype.itemsize
+    vertices = coords.tobytes()
+    bounds = (offsets * (8 * dims)).tolist()
+    return [heads[size * i:size * (i + 1)] + vertices[bounds[i]:bounds[i + 1]]
+            for i in range(n_lines)], envelopes
 
 
 def srs_id(path):

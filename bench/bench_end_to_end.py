@@ -58,15 +58,22 @@ def start_qgis():
     return app, provider
 
 
-def run_alg(algorithm, parameters, env=None):
-    """processing.run with environment variables set for the run; (seconds, CPU seconds)."""
+def run_alg(algorithm, parameters, env=None, log=None):
+    """processing.run with environment variables set for the run; (seconds, CPU seconds).
+    log: a list that gets the algorithm's log lines."""
     import processing
     from qgis.core import QgsProcessingFeedback
+
+    class Feedback(QgsProcessingFeedback):
+        def pushInfo(self, info):  # noqa: N802 (QGIS's name)
+            if log is not None:
+                log.append(info)
+
     saved = {key: os.environ.get(key) for key in (env or {})}
     os.environ.update(env or {})
     try:
         wall, cpu = time.perf_counter(), time.process_time()
-        processing.run(algorithm, parameters, feedback=QgsProcessingFeedback())
+        processing.run(algorithm, parameters, feedback=Feedback())
         return time.perf_counter() - wall, time.process_time() - cpu
     finally:
         for key, value in saved.items():
@@ -319,8 +326,12 @@ def status(key):
 before = status("VmRSS")
 with open("/proc/self/clear_refs", "w") as f:
     f.write("5")
-wall, cpu = b.run_alg("terrainsketch:ratecells", b.ratecells_parameters({dem!r}, {out!r}))
-print(json.dumps({{"seconds": wall, "cpu": cpu, "peak_kb": status("VmHWM"), "before_kb": before}}))
+log = []
+wall, cpu = b.run_alg("terrainsketch:ratecells", b.ratecells_parameters({dem!r}, {out!r}),
+                      log=log)
+where = [line for line in log if line.startswith("Read the DEM")]
+print(json.dumps({{"seconds": wall, "cpu": cpu, "peak_kb": status("VmHWM"), "before_kb": before,
+                  "where": where[0] if where else ""}}))
 """
 
 
@@ -330,7 +341,7 @@ def e5_growth(ctx):
     print("\nE5. ratecells against size, numba kernel, each in a fresh process (QGIS started "
           "and a 50 x 50 DEM rated first, not timed); streamed in strips")
     print(f"  {'size':>6} {'cells':>12} {'wall s':>8} {'CPU s':>8} {'ns/cell':>8} "
-          f"{'peak RSS MiB':>13} {'RSS before':>11} {'output MB':>10}")
+          f"{'CPU ns/cell':>11} {'peak RSS MiB':>13} {'RSS before':>11} {'output MB':>10}")
     per_cell = []
     for size in sizes:
         dem = Path(ctx["tmp"]) / f"growth_{size}.tif"
@@ -347,8 +358,10 @@ def e5_growth(ctx):
         cells = size * size
         per_cell.append(r["seconds"] / cells)
         print(f"  {size:>6} {cells:>12,} {r['seconds']:8.2f} {r['cpu']:8.2f} "
-              f"{1e9 * r['seconds'] / cells:8.1f} {r['peak_kb'] / 1024:13.0f} "
-              f"{r['before_kb'] / 1024:11.0f} {os.path.getsize(out) / 1e6:10.1f}", flush=True)
+              f"{1e9 * r['seconds'] / cells:8.1f} {1e9 * r['cpu'] / cells:11.1f} "
+              f"{r['peak_kb'] / 1024:13.0f} {r['before_kb'] / 1024:11.0f} "
+              f"{os.path.getsize(out) / 1e6:10.1f}", flush=True)
+        print(f"         log: {r['where']}", flush=True)
         os.remove(dem)
         os.remove(out)
     if per_cell:
