@@ -40,6 +40,10 @@ _METHOD_NAMES = {"visvalingam": VISVALINGAM, "douglas-peucker": DOUGLAS_PEUCKER,
                  "douglas_peucker": DOUGLAS_PEUCKER, "douglaspeucker": DOUGLAS_PEUCKER}
 
 _INITIAL_CAPACITY = 4
+# The compiled pass (layout_numba) serves grids from this many segments: below, the NumPy pass
+# takes less time than loading the compiled one from numba's cache in a fresh process (0.4-0.6
+# s, measured); both give the same intervals bit for bit.
+COMPILED_FROM_SEGMENTS = 250_000
 
 
 def visible_intervals(Y, valid=None, progress=None):
@@ -68,7 +72,7 @@ def visible_intervals(Y, valid=None, progress=None):
 
     seg = valid[:, :-1] & valid[:, 1:]
     Yz = np.where(valid, Y, 0.0)  # keeps NaN out of the arithmetic; absent segments are masked
-    if _compiled():
+    if D * M >= COMPILED_FROM_SEGMENTS and _compiled():
         return _compiled_intervals(Yz, seg, t0, t1, progress)
     rows = np.arange(M)
     cap = _INITIAL_CAPACITY

@@ -518,7 +518,9 @@ def test_simplify_short_and_bad_input():
 
 
 def both_passes(monkeypatch, Y, valid=None):
-    """visible_intervals with the NumPy pass and with the compiled one (core/layout_numba)."""
+    """visible_intervals with the NumPy pass and with the compiled one (core/layout_numba),
+    whatever the grid's size."""
+    monkeypatch.setattr(layout, "COMPILED_FROM_SEGMENTS", 0)
     out = []
     for kernel in ("numpy", "numba"):
         monkeypatch.setenv("TERRAIN_SKETCH_KERNEL", kernel)
@@ -569,6 +571,7 @@ def test_compiled_hidden_lines_on_a_real_dem(monkeypatch):
 def test_compiled_hidden_lines_report_progress_and_cancel(monkeypatch):
     pytest.importorskip("numba")
     monkeypatch.setenv("TERRAIN_SKETCH_KERNEL", "numba")
+    monkeypatch.setattr(layout, "COMPILED_FROM_SEGMENTS", 0)
     Y = np.random.default_rng(2).normal(size=(50, 300)).cumsum(axis=1)
     seen = []
     layout.visible_intervals(Y, progress=lambda f: seen.append(f))
