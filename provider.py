@@ -8,6 +8,7 @@ from qgis.PyQt.QtGui import QIcon
 from .algorithms.compare_methods import CompareMethods
 from .algorithms.core_cells import CoreCells
 from .algorithms.export_layout import ExportLayout
+from .algorithms.panorama import Panorama
 from .algorithms.profiles import Profiles
 from .algorithms.rate_cells import RateCells
 from .algorithms.sketch import Sketch
@@ -57,3 +58,4 @@ class TerrainSketchProvider(QgsProcessingProvider):
         self.addAlgorithm(ToleranceGuide())
         self.addAlgorithm(CompareMethods())
         self.addAlgorithm(ExportLayout())
+        self.addAlgorithm(Panorama())

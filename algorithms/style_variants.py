@@ -147,3 +147,44 @@ def renderer_for(depth_cueing=DEPTH_OFF, neg_parallel=NEG_PARALLEL_SOLID):
         return styles.sketch_renderer_for
     return lambda layer: sketch_renderer(depth_cueing, neg_parallel,
                                          styles.stroke_type_field(layer))
+
+
+# ---------------------------------------------------------------------------- the panorama
+
+SKYLINE_WIDTH_MM = 0.45  # the skyline a little heavier than the strokes
+SKYLINE_FAR_WIDTH_MM = 0.25
+
+
+def skyline_symbol(depth_cueing=DEPTH_OFF):
+    symbol = QgsLineSymbol.createSimple({
+        "line_color": "0,0,0,255", "line_width": str(SKYLINE_WIDTH_MM), "line_width_unit": "MM",
+        "line_style": "solid", "capstyle": "round", "joinstyle": "round"})
+    lighter = depth_cueing in (DEPTH_LIGHTER_THINNER, DEPTH_LIGHTER)
+    thinner = depth_cueing in (DEPTH_LIGHTER_THINNER, DEPTH_THINNER)
+    for layer in symbol.symbolLayers():
+        if lighter:
+            layer.setDataDefinedProperty(_property_key("StrokeColor"),
+                                         depth_colour_property("0,0,0,255"))
+        if thinner:
+            layer.setDataDefinedProperty(_property_key("StrokeWidth"), depth_width_property(
+                SKYLINE_WIDTH_MM, SKYLINE_FAR_WIDTH_MM))
+    return symbol
+
+
+def panorama_renderer(depth_cueing=DEPTH_OFF, attribute=styles.STROKE_TYPE_FIELD):
+    """The thesis's symbols for the four types (with depth cueing as chosen) and the skyline,
+    heavier, categorised on ``attribute``."""
+    categories = []
+    for value, label, colour, pen in styles.SYMBOLS:
+        if value == "horizon":
+            continue
+        symbol = styles.stroke_symbol(colour, pen)
+        if depth_cueing != DEPTH_OFF:
+            _cue(symbol, colour, depth_cueing)
+        categories.append(QgsRendererCategory(value, symbol, label))
+    categories.append(QgsRendererCategory("skyline", skyline_symbol(depth_cueing), "skyline"))
+    return QgsCategorizedSymbolRenderer(attribute, categories)
+
+
+def panorama_renderer_for(depth_cueing=DEPTH_OFF):
+    return lambda layer: panorama_renderer(depth_cueing, styles.stroke_type_field(layer))

@@ -556,10 +556,12 @@ def farthest_corner(frame, lon0, lat0):
 
 
 def build_view(z, frame, params, cell_size, layout_origin, layout_units_per_metre=1.0,
-               progress=None, observer=None):
+               progress=None, observer=None, max_samples=None, kernel=None):
     """The :class:`PanoramaView`: observer, rays, rings, samples, elevation angles.
 
-    z: elevations after the z factor ([row, col], NaN at nodata); cell_size: c in metres;
+    z: elevations after the z factor ([row, col], NaN at nodata); cell_size: c in metres, or a
+    callable of the located :class:`Observer` giving it (a geographic DEM's cells change size
+    with latitude); max_samples: refuse (PanoramaError) a view grid of more samples;
     layout_origin: (x_P, y_P), the observer in the layout's CRS (a callable of the observer's
     (x, y) in the DEM's CRS, since snapping may move it); observer: a located
     :class:`Observer` to use as it is (placement: the record's)."""
@@ -567,6 +569,8 @@ def build_view(z, frame, params, cell_size, layout_origin, layout_units_per_metr
     if observer is None:
         observer = locate_observer(z, frame, params.observer[0], params.observer[1],
                                    params.observer_height, params.snap_radius)
+    if callable(cell_size):
+        cell_size = cell_size(observer)
     step_rad = math.radians(params.angular_step)
     theta = ray_azimuths(params.azimuth, params.field_of_view, params.angular_step)
     r0 = params.min_distance if params.min_distance > 0 else 2.0 * cell_size
@@ -576,12 +580,18 @@ def build_view(z, frame, params, cell_size, layout_origin, layout_units_per_metr
         raise PanoramaError("MIN_DISTANCE", f"MIN_DISTANCE ({r0:g} m) reaches beyond the "
                             f"farthest corner of the DEM ({r_max:g} m from the observer).")
     r = ring_distances(r0, r_max, cell_size, step_rad)
+    if max_samples is not None and r.size * theta.size > max_samples:
+        raise PanoramaError("ANGULAR_STEP", (
+            "{0} rings x {1} rays are {2:.3g} samples, more than this machine's memory holds "
+            "({3:.3g}): make ANGULAR_STEP larger, FIELD_OF_VIEW or MAX_DISTANCE smaller, or "
+            "MIN_DISTANCE larger.").format(r.size, theta.size, float(r.size * theta.size),
+                                           float(max_samples)))
     origin = layout_origin(observer.x, observer.y) if callable(layout_origin) else layout_origin
     focal = params.focal_length if params.focal_length > 0 else \
         cell_size * layout_units_per_metre / step_rad
     positions = sample_positions(frame, observer.lon, observer.lat, theta, r)
     drop = (1.0 - params.refraction) / (2.0 * EARTH_RADIUS)  # as apparent_elevation
-    zs, alpha = sample_grid(z, positions, r, drop, observer.eye, progress)
+    zs, alpha = sample_grid(z, positions, r, drop, observer.eye, progress, kernel)
     valid = np.isfinite(zs)
     return PanoramaView(observer, frame, theta, r, float(cell_size), float(params.azimuth),
                         float(params.field_of_view), float(params.angular_step),
@@ -736,18 +746,19 @@ class _Stages:
 
 
 def panorama(z, frame, params, cell_size, layout_origin, layout_units_per_metre=1.0,
-             progress=None, kernel=None):
+             progress=None, kernel=None, max_samples=None):
     """The whole panorama: :class:`PanoramaResult` (strokes of the four types and the skyline,
     each on the ground and as its visible parts in the layout).
 
     z: elevations after the z factor, [row, col], NaN at nodata; frame: :class:`GroundFrame`;
-    params: :class:`PanoramaParams`; cell_size: c in metres; layout_origin: (x_P, y_P) or a
-    callable of the observer's (x, y) in the DEM's CRS giving it; progress(fraction) returning
-    False cancels (errors.Cancelled); kernel: the rating kernel (core.rating.choose_kernel)."""
+    params: :class:`PanoramaParams`; cell_size: c in metres (or a callable of the observer);
+    layout_origin: (x_P, y_P) or a callable of the observer's (x, y) in the DEM's CRS giving
+    it; progress(fraction) returning False cancels (errors.Cancelled); kernel: the rating
+    kernel (core.rating.choose_kernel); max_samples: see build_view."""
     stages = _Stages(progress)
     stages.start("sampling")
     view = build_view(z, frame, params, cell_size, layout_origin, layout_units_per_metre,
-                      stages.report)
+                      stages.report, max_samples=max_samples, kernel=kernel)
     result = PanoramaResult(view)
 
     stages.start("rating")

@@ -1,0 +1,488 @@
+"""terrainsketch:panorama -- the thesis's strokes in the view from a point (SPEC section 10).
+
+Reads the DEM and the observer (a point in any CRS), lets ``core.panorama`` sample rings and
+rays, rate them, find the core cells and p-strokes and draw the equirectangular view with
+hidden lines removed and the skyline, and writes two styled line layers: the strokes on the
+ground (3-D, the DEM's CRS) and the drawing (the layout).  The layout records its view (SPEC
+section 9) so that other layers can be placed into it.  Nothing is written until everything is
+computed; a cancel or an error leaves no output.
+"""
+import hashlib
+import math
+
+import numpy as np
+from osgeo import osr
+from qgis.core import (
+    QgsCoordinateReferenceSystem,
+    QgsCoordinateTransform,
+    QgsFeature,
+    QgsFeatureSink,
+    QgsField,
+    QgsGeometry,
+    QgsPointXY,
+    QgsProcessing,
+    QgsProcessingException,
+    QgsProcessingMultiStepFeedback,
+    QgsProcessingOutputNumber,
+    QgsProcessingParameterBoolean,
+    QgsProcessingParameterEnum,
+    QgsProcessingParameterFeatureSink,
+    QgsProcessingParameterNumber,
+    QgsProcessingParameterPoint,
+    QgsWkbTypes,
+)
+
+from ..core import corecells, panorama, strokes
+from ..core.errors import Cancelled
+from . import common_parameters as common
+from . import dem_reading, rating_input, style_variants, styles
+from .base import TerrainSketchAlgorithm
+from .compat import FIELD_DOUBLE
+from .sketch import STAT_NAMES, stroke_fields
+
+# Memory per sample of the view grid, measured (peak RSS over samples, 360 x 0.05 degrees to
+# 100 km on the 3" Alps mosaic): the grids of elevations, angles, ratings and visibility.
+BYTES_PER_SAMPLE = 160
+# Readable panoramas (docs/panorama.md shows them): a 360-degree view at 0.05 degrees holds
+# millions of samples, most far away, so the sketch's tick-like orthogonal strokes (one cell
+# extended by one) become dots; grown in full along the rings, at a smaller share, they draw the
+# spurs and valleys as arcs.
+PANORAMA_SHARES = (2.5, 0.5, 0.5, 1.3)
+PANORAMA_EXTEND = (strokes.FULL, strokes.FULL, strokes.FULL, strokes.FULL)
+DEPTH_FIELD = style_variants.DEPTH_FIELD
+DISTANCE_FIELD = "distance"
+_WKB_LINESTRING, _WKB_LINESTRING_Z = 2, 1002
+
+
+def panorama_fields(cueing):
+    fields = stroke_fields()
+    fields.append(QgsField(DISTANCE_FIELD, FIELD_DOUBLE))
+    if cueing != style_variants.DEPTH_OFF:
+        style_variants.add_depth_field(fields)
+    return fields
+
+
+def dem_digest(dem, valid):
+    """blake2b of the valid elevations and the mask, as any_direction.cache_key hashes them."""
+    digest = hashlib.blake2b(digest_size=20)
+    digest.update(np.ascontiguousarray(np.where(valid, dem, 0.0)).tobytes())
+    digest.update(np.packbits(valid).tobytes())
+    return digest.hexdigest()
+
+
+def _wgs84():
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(4326)
+    srs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
+    return srs
+
+
+def ground_frame(layer, geotransform, shape):
+    """The core's GroundFrame of a DEM layer: coordinates taken as WGS 84 ones for a
+    geographic DEM; for a projected one, PROJ's transformations to WGS 84 and back."""
+    crs = layer.crs()
+    if crs.isValid() and crs.isGeographic():
+        return panorama.GroundFrame(tuple(geotransform), tuple(shape))
+    if not crs.isValid():
+        raise QgsProcessingException(
+            "INPUT has no CRS: the panorama needs to know where the DEM lies on the Earth. "
+            "Assign its CRS (Layer Properties > Source) first.")
+    source = osr.SpatialReference()
+    if source.ImportFromWkt(crs.toWkt(
+            QgsCoordinateReferenceSystem.WktVariant.WKT_PREFERRED_GDAL)) != 0:
+        raise QgsProcessingException(
+            "INPUT's CRS ({0}) cannot be read by GDAL.".format(crs.authid() or crs.description()))
+    source.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
+    forward = osr.CoordinateTransformation(source, _wgs84())
+    backward = osr.CoordinateTransformation(_wgs84(), source)
+
+    def through(transform):
+        def apply(x, y):
+            x = np.asarray(x, dtype=np.float64)
+            shape_in = x.shape
+            points = np.column_stack((x.ravel(), np.asarray(y, dtype=np.float64).ravel()))
+            if points.shape[0] == 0:
+                return np.zeros(shape_in), np.zeros(shape_in)
+            out = np.asarray(transform.TransformPoints(points), dtype=np.float64)
+            return out[:, 0].reshape(shape_in), out[:, 1].reshape(shape_in)
+        return apply
+
+    return panorama.GroundFrame(tuple(geotransform), tuple(shape), through(forward),
+                                through(backward))
+
+
+def _linestring_wkb(coordinates, offsets, wkb_type):
+    """One WKB LineString per range coordinates[offsets[i]:offsets[i + 1]] (little endian)."""
+    count = np.diff(offsets).astype("<u4")
+    head = np.zeros(count.size, dtype=[("order", "u1"), ("type", "<u4"), ("n", "<u4")])
+    head["order"] = 1
+    head["type"] = wkb_type
+    head["n"] = count
+    heads = head.tobytes()
+    body = np.ascontiguousarray(coordinates, dtype="<f8").tobytes()
+    size = coordinates.shape[1] * 8
+    return [heads[9 * i:9 * i + 9] + body[size * a:size * b]
+            for i, (a, b) in enumerate(zip(offsets[:-1].tolist(), offsets[1:].tolist()))]
+
+
+class Panorama(TerrainSketchAlgorithm):
+    INPUT = common.INPUT
+    BAND = common.BAND
+    METRIC = common.METRIC
+    Z_FACTOR = common.Z_FACTOR
+    OBSERVER = "OBSERVER"
+    OBSERVER_HEIGHT = "OBSERVER_HEIGHT"
+    SNAP_RADIUS = "SNAP_RADIUS"
+    AZIMUTH = "AZIMUTH"
+    FIELD_OF_VIEW = "FIELD_OF_VIEW"
+    ANGULAR_STEP = "ANGULAR_STEP"
+    MIN_DISTANCE = "MIN_DISTANCE"
+    MAX_DISTANCE = "MAX_DISTANCE"
+    REFRACTION = "REFRACTION"
+    VERTICAL_EXAGGERATION = common.VERTICAL_EXAGGERATION
+    FOCAL_LENGTH = "FOCAL_LENGTH"
+    SIMPLIFY_METHOD = "SIMPLIFY_METHOD"
+    SIMPLIFY_TOLERANCE = "SIMPLIFY_TOLERANCE"
+    SKYLINE = "SKYLINE"
+    DEPTH_CUEING = "DEPTH_CUEING"
+    OUTPUT_STROKES = "OUTPUT_STROKES"
+    OUTPUT_LAYOUT = "OUTPUT_LAYOUT"
+
+    def __init__(self):
+        super().__init__()
+        self._dest_ids = []
+        self._renderer_for = style_variants.panorama_renderer_for(style_variants.DEPTH_OFF)
+        self.view_record = None  # of the last run, for callers in this process
+        self.stage_times = {}
+
+    def name(self):
+        return "panorama"
+
+    def displayName(self):  # noqa: N802
+        return self.tr("Panorama from a viewpoint")
+
+    def tags(self):
+        return self.tr("dem,terrain,panorama,view,viewpoint,summit,perspective,skyline,"
+                       "strokes,silhouette,ridge,valley,hidden lines,earth curvature,"
+                       "refraction").split(",")
+
+    def shortHelpString(self):  # noqa: N802
+        return self.tr(
+            "<p>Draws the view from a point as a terrain sketch: you stand at the "
+            "<b>Observer</b> and look around; the profiles are rings of equal distance around "
+            "you and the lines of sight are rays. The samples where rings and rays cross are "
+            "rated along the rings and along the rays, core cells become p-strokes as in "
+            "<i>Sketch terrain</i>, and the strokes are drawn as panorama generators draw: "
+            "across the azimuth, up the elevation angle, with earth curvature and refraction, "
+            "hidden lines removed and the skyline on top.</p>"
+            "<h3>Parameters</h3>") + common.help_dem() + common.help_metric() + self.tr(
+            "<p><b>Observer</b>: where you stand; click it on the map (any CRS: it is "
+            "transformed to the DEM's; in qgis_process 'x,y [EPSG:code]', without a CRS the "
+            "DEM's). It must lie on the DEM and not on nodata. <b>Observer height</b> above "
+            "the ground (m, default 1.7: the eye). <b>Snap radius</b> (m, 0 = off): first move "
+            "the observer to the highest cell within that distance (DEMs put summits low).</p>"
+            "<p><b>Azimuth</b>: the direction at the middle of the drawing, degrees clockwise "
+            "from north. <b>Field of view</b>: degrees across (360: all round, with the seam "
+            "straight behind you). <b>Angular step</b>: degrees between rays; smaller is finer "
+            "and slower.</p>"
+            "<p><b>Minimum distance</b> (m, 0 = two cells) and <b>maximum distance</b> (m, 0 = "
+            "the DEM's farthest corner): the first and last ring; rings beyond the DEM are "
+            "empty. Rings are one cell apart, farther away the ray spacing apart.</p>"
+            "<p><b>Refraction</b> k (default 0.13): the earth's curvature lowers a point at "
+            "distance d by d&sup2; (1 - k) / (2 &times; 6371 km), about 683 m at 100 km.</p>"
+            "<p><b>Vertical exaggeration</b> (default 1.5: panorama drawings are commonly 1.3 "
+            "to 2 times higher than true) and <b>focal length</b> (layout units per radian, 0 = "
+            "neighbouring rays one cell apart).</p>") + common.help_tolerances() + \
+            common.help_draw() + common.help_extensions() + self.tr(
+            "<p>In a panorama the defaults differ from the sketch's: the orthogonal types at "
+            "0.5 % and every type extended in full, since a one-cell tick is a dot at 0.05 "
+            "degrees.</p>"
+            "<p><b>Simplify strokes with</b> Visvalingam (an area) or Douglas-Peucker (a "
+            "distance) and its <b>tolerance</b> in layout units (0 = off).</p>"
+            "<p><b>Draw the skyline</b>: the upper outline of all rings, stroke type "
+            "'skyline'. <b>Depth cueing</b>: strokes lighter and/or thinner with distance "
+            "(field <i>depth</i>, 0 at the nearest ring, 1 at the farthest).</p>"
+            "<p><b>Strokes on the ground</b>: the p-strokes along their rings, 3-D lines with "
+            "true elevations in the DEM's CRS. <b>Panorama layout</b>: the drawing, in the "
+            "DEM's CRS (a UTM zone for a geographic DEM), centred on the observer, X across "
+            "the azimuth and Y up the elevation angle; it records its view, so <i>Place a "
+            "layer in a sketch</i> can draw summits and towns into it. Both carry "
+            "<i>stroke_type</i>, <i>profile</i> (the ring, 0 nearest), <i>first_cell</i> and "
+            "<i>last_cell</i> (rays from your left), <i>n_cells</i>, <i>n_core</i>, "
+            "<i>max_rating</i> and <i>distance</i> (m).</p>")
+
+    def initAlgorithm(self, config=None):  # noqa: N802
+        common.add_dem_parameters(self, rating_input=False)
+
+        def number(name, label, default, minimum=None, maximum=None, help_text=None):
+            kwargs = {"type": QgsProcessingParameterNumber.Type.Double, "defaultValue": default}
+            if minimum is not None:
+                kwargs["minValue"] = minimum
+            if maximum is not None:
+                kwargs["maxValue"] = maximum
+            parameter = QgsProcessingParameterNumber(name, self.tr(label), **kwargs)
+            self._help(parameter, help_text)
+            self.addParameter(parameter)
+            return parameter
+
+        observer = QgsProcessingParameterPoint(self.OBSERVER, self.tr("Observer"))
+        self._help(observer, "Where you stand: a point on the DEM, in any CRS.")
+        self.addParameter(observer)
+        number(self.OBSERVER_HEIGHT, "Observer height above the ground (m)", 1.7, 0.0, None,
+               "The eye above the DEM's surface.")
+        number(self.SNAP_RADIUS, "Snap to the highest cell within (m, 0 = off)", 0.0, 0.0, None,
+               "Moves the observer to the highest cell centre within this distance first.")
+        number(self.AZIMUTH, "Azimuth at the centre of the view (degrees from north)", 0.0,
+               -360.0, 360.0, "Clockwise from north; a 360-degree view has its seam behind.")
+        number(self.FIELD_OF_VIEW, "Field of view (degrees)", 360.0, 0.0, 360.0,
+               "More than 0, at most 360.")
+        number(self.ANGULAR_STEP, "Angular step between rays (degrees)", 0.05, 0.0, None,
+               "Rays are this far apart; the drawing's resolution.")
+        number(self.MIN_DISTANCE, "Minimum distance (m, 0 = two cells)", 0.0, 0.0, None,
+               "The nearest ring.")
+        number(self.MAX_DISTANCE, "Maximum distance (m, 0 = the DEM's farthest corner)", 0.0,
+               0.0, None, "The farthest ring; rings beyond the DEM are empty.")
+        number(self.REFRACTION, "Refraction coefficient k", 0.13, -1.0, 1.0,
+               "Curvature drop d^2 (1 - k) / 2R; 0.13 as most panorama generators.")
+        number(self.VERTICAL_EXAGGERATION, "Vertical exaggeration", 1.5, 0.0, None,
+               "Multiplies the elevation angles in the drawing.")
+        number(self.FOCAL_LENGTH, "Focal length (layout units per radian, 0 = automatic)", 0.0,
+               0.0, None, "0: neighbouring rays one cell apart.")
+        common.add_core_cell_parameters(self)
+        self.removeParameter(common.VIEW)  # a panorama looks from its observer
+        for i, key in enumerate(corecells.TYPE_KEYS):
+            self.parameterDefinition(common.tolerance_name(key)).setDefaultValue(
+                PANORAMA_SHARES[i])
+            self.parameterDefinition(common.extend_left_name(key)).setDefaultValue(
+                PANORAMA_EXTEND[i])
+            self.parameterDefinition(common.extend_right_name(key)).setDefaultValue(
+                PANORAMA_EXTEND[i])
+        self.addParameter(QgsProcessingParameterEnum(
+            self.SIMPLIFY_METHOD, self.tr("Simplify strokes with"),
+            options=[self.tr("Visvalingam (area)"), self.tr("Douglas-Peucker (distance)")],
+            defaultValue=0))
+        self.addParameter(QgsProcessingParameterNumber(
+            self.SIMPLIFY_TOLERANCE, self.tr("Stroke simplification tolerance (0 = off)"),
+            type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0))
+        self.addParameter(QgsProcessingParameterBoolean(
+            self.SKYLINE, self.tr("Draw the skyline"), defaultValue=True))
+        self.addParameter(QgsProcessingParameterEnum(
+            self.DEPTH_CUEING, self.tr("Depth cueing (adds the field 'depth')"),
+            options=[self.tr("Off"), self.tr("Lighter and thinner with distance"),
+                     self.tr("Lighter with distance"), self.tr("Thinner with distance")],
+            defaultValue=style_variants.DEPTH_LIGHTER_THINNER))
+        self.addParameter(QgsProcessingParameterFeatureSink(
+            self.OUTPUT_STROKES, self.tr("Strokes on the ground"),
+            QgsProcessing.SourceType.TypeVectorLine))
+        self.addParameter(QgsProcessingParameterFeatureSink(
+            self.OUTPUT_LAYOUT, self.tr("Panorama layout"),
+            QgsProcessing.SourceType.TypeVectorLine))
+        for i, key in enumerate(corecells.TYPE_KEYS):
+            for stat, what in STAT_NAMES:
+                self.addOutput(QgsProcessingOutputNumber(
+                    "{0}_{1}".format(stat, key),
+                    self.tr("{0}: {1}").format(corecells.TYPES[i], self.tr(what))))
+
+    def _help(self, parameter, text):
+        if text and hasattr(parameter, "setHelp"):
+            parameter.setHelp(self.tr(text))
+
+    # ------------------------------------------------------------------ checks
+
+    def _params(self, parameters, context, point=None):
+        """core.panorama.PanoramaParams from the parameters (observer: ``point``)."""
+        value = lambda name: self.parameterAsDouble(parameters, name, context)  # noqa: E731
+        choices = common.read_core_cell_choices(self, parameters, context)
+        return panorama.PanoramaParams(
+            observer=point or (0.0, 0.0),
+            observer_height=value(self.OBSERVER_HEIGHT), snap_radius=value(self.SNAP_RADIUS),
+            azimuth=value(self.AZIMUTH), field_of_view=value(self.FIELD_OF_VIEW),
+            angular_step=value(self.ANGULAR_STEP), min_distance=value(self.MIN_DISTANCE),
+            max_distance=value(self.MAX_DISTANCE), refraction=value(self.REFRACTION),
+            vertical_exaggeration=value(self.VERTICAL_EXAGGERATION),
+            focal_length=value(self.FOCAL_LENGTH),
+            metric=self.parameterAsEnum(parameters, self.METRIC, context),
+            tolerance_mode=choices.tolerance_mode, draw=choices.draw,
+            tolerances=choices.tolerances, extend_left=choices.extend_left,
+            extend_right=choices.extend_right,
+            simplify_method=self.parameterAsEnum(parameters, self.SIMPLIFY_METHOD, context),
+            simplify_tolerance=value(self.SIMPLIFY_TOLERANCE),
+            skyline=self.parameterAsBoolean(parameters, self.SKYLINE, context))
+
+    def parameterProblem(self, parameters, context):  # noqa: N802
+        problem = super().parameterProblem(parameters, context)
+        if problem:
+            return problem
+        try:
+            params = self._params(parameters, context)
+        except QgsProcessingException as error:
+            return str(error)
+        except Exception:  # noqa: BLE001 -- expressions etc.: checked again when run
+            return None
+        try:
+            panorama.check_params(params)
+        except panorama.PanoramaError as error:
+            return str(error)
+        return None
+
+    # ------------------------------------------------------------------ processing
+
+    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
+        steps = QgsProcessingMultiStepFeedback(2, feedback)
+        layer, band, metric, z_factor = common.read_dem_parameters(self, parameters, context)
+        dem_crs = layer.crs()
+        point = self.parameterAsPoint(parameters, self.OBSERVER, context, dem_crs)
+        params = self._params(parameters, context, (point.x(), point.y()))
+        try:
+            panorama.check_params(params)
+        except panorama.PanoramaError as error:
+            raise QgsProcessingException(str(error)) from None
+        cueing = self.parameterAsEnum(parameters, self.DEPTH_CUEING, context)
+        self._renderer_for = style_variants.panorama_renderer_for(cueing)
+
+        dem, valid, info, row_spacing, col_spacing = dem_reading.prepare_dem(
+            layer, band, z_factor, steps)
+        grid, layout_crs = common.make_grid(layer, dem, valid, z_factor, info, row_spacing,
+                                            col_spacing, context, steps)
+        frame = ground_frame(layer, info.geotransform, dem.shape)
+        to_layout = QgsCoordinateTransform(dem_crs, layout_crs, context.transformContext())
+
+        def layout_origin(x, y):
+            p = to_layout.transform(QgsPointXY(x, y))
+            return p.x(), p.y()
+
+        if frame.geographic:
+            def cell_size(observer):
+                return panorama.geographic_cell_size(observer.lat, info.x_res, info.y_res)
+        else:
+            metres = info.metres_per_unit
+            cell_size = math.sqrt(info.x_res * metres * info.y_res * metres)
+        memory = dem_reading._physical_memory()
+        max_samples = int(0.6 * memory / BYTES_PER_SAMPLE) if memory else None
+        kernel = rating_input.rating_kernel(steps)
+
+        def progress(fraction):
+            steps.setProgress(100.0 * fraction)
+            return not steps.isCanceled()
+
+        try:
+            result = panorama.panorama(
+                grid.z, frame, params, cell_size, layout_origin, grid.height_scale, progress,
+                kernel=kernel, max_samples=max_samples)
+        except panorama.PanoramaError as error:
+            raise QgsProcessingException(str(error)) from None
+        except Cancelled:
+            raise QgsProcessingException(self.tr("Cancelled: nothing was written.")) from None
+        self.check_cancelled(steps)
+        steps.setCurrentStep(1)
+        self._report(result, params, layout_crs, steps)
+
+        fields = panorama_fields(cueing)
+        record = self._record(layer, band, z_factor, dem, valid, info, layout_crs, result)
+        wall, cpu = self._write(parameters, context, steps, fields, result.table, dem_crs,
+                                layout_crs, cueing)
+        result.times["writing"] = (wall, cpu)
+        self.stage_times = dict(result.times)
+        steps.pushInfo(self.tr("Stage times (wall clock, s): {0}.").format(", ".join(
+            "{0} {1:.2f}".format(name, result.times[name][0])
+            for name in panorama.STAGES + ("writing",) if name in result.times)))
+        self.view_record = record
+        outputs = {self.OUTPUT_STROKES: self._dest_ids[0], self.OUTPUT_LAYOUT: self._dest_ids[1]}
+        for i, key in enumerate(corecells.TYPE_KEYS):
+            s = result.stats[i]
+            values = (s.tolerance, s.n_core, s.core_share, s.n_strokes, s.n_stroke_cells)
+            for (stat, _), value in zip(STAT_NAMES, values):
+                outputs["{0}_{1}".format(stat, key)] = value
+        return outputs
+
+    def _write(self, parameters, context, feedback, fields, table, dem_crs, layout_crs, cueing):
+        """Both outputs, every feature with its WKB built in NumPy; (wall, cpu) seconds."""
+        import time
+        wall, cpu = time.perf_counter(), time.process_time()
+        sink, strokes_id = self.parameterAsSink(
+            parameters, self.OUTPUT_STROKES, context, fields, QgsWkbTypes.Type.LineStringZ,
+            dem_crs)
+        if sink is None:
+            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_STROKES))
+        layout_sink, layout_id = self.parameterAsSink(
+            parameters, self.OUTPUT_LAYOUT, context, fields, QgsWkbTypes.Type.LineString,
+            layout_crs)
+        if layout_sink is None:
+            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_LAYOUT))
+        skyline = table.stroke_type == panorama.SKYLINE
+        max_rating = np.where(skyline, np.nan, table.max_rating)
+        columns = [table.stroke_type.tolist(), table.profile.tolist(), table.first_cell.tolist(),
+                   table.last_cell.tolist(), table.n_cells.tolist(), table.n_core.tolist(),
+                   [None if math.isnan(v) else v for v in max_rating.tolist()],
+                   table.distance.tolist()]
+        if cueing != style_variants.DEPTH_OFF:
+            columns.append(table.depth.tolist())
+        attributes = [list(row) for row in zip(*columns)]
+        total = len(table) + table.part_stroke.size
+        done = 0
+        fast = QgsFeatureSink.Flag.FastInsert
+        feature = QgsFeature(fields)  # one, refilled: the sinks copy what they are given
+        for target, wkbs, owners in (
+                (sink, _linestring_wkb(table.xyz, table.offsets, _WKB_LINESTRING_Z),
+                 range(len(table))),
+                (layout_sink, _linestring_wkb(table.layout, table.part_offsets, _WKB_LINESTRING),
+                 table.part_stroke.tolist())):
+            for wkb, owner in zip(wkbs, owners):
+                feature.setAttributes(attributes[owner])
+                geometry = QgsGeometry()
+                geometry.fromWkb(wkb)
+                feature.setGeometry(geometry)
+                target.addFeature(feature, fast)
+                done += 1
+                if done % 5000 == 0:
+                    feedback.setProgress(100.0 * done / total)
+                    self.check_cancelled(feedback)
+        self.check_cancelled(feedback)
+        self._dest_ids = [strokes_id, layout_id]
+        return time.perf_counter() - wall, time.process_time() - cpu
+
+    def _record(self, layer, band, z_factor, dem, valid, info, layout_crs, result):
+        """The layout's view record (VIEW_RECORD.md), kind "panorama"."""
+        crs = layer.crs()
+        record = {
+            "format": "terrain-sketch-view", "version": 1,
+            "dem": {"source": layer.source(), "band": int(band), "z_factor": float(z_factor),
+                    "shape": [int(dem.shape[0]), int(dem.shape[1])],
+                    "geotransform": [float(v) for v in info.geotransform],
+                    "crs": crs.toWkt(), "crs_authid": crs.authid(),
+                    "digest": dem_digest(dem, valid)},
+            "layout_crs": layout_crs.toWkt(), "layout_crs_authid": layout_crs.authid(),
+        }
+        record.update(result.view.record())
+        return record
+
+    def postProcessAlgorithm(self, context, feedback):  # noqa: N802
+        styles.style_outputs(self._dest_ids, context, feedback, self._renderer_for)
+        return {}
+
+    def _report(self, result, params, layout_crs, feedback):
+        view = result.view
+        o = view.observer
+        feedback.pushInfo(self.tr(
+            "Observer at {0:.6f}, {1:.6f} (DEM's CRS){2}: ground {3:.1f} m, eye {4:.1f} m. "
+            "{5} rays of {6:g} degrees from azimuth {7:g} to {8:g}; {9} rings from {10:.0f} m "
+            "to {11:.0f} m (cell {12:.2f} m); {13} of {14} samples on the DEM.").format(
+                o.x, o.y, self.tr(", snapped to the highest cell nearby") if o.snapped else "",
+                o.ground, o.eye, view.theta.size, view.angular_step, view.theta[0],
+                view.theta[-1], view.r.size, view.r[0], view.r[-1], view.cell,
+                int(np.count_nonzero(view.valid)), view.valid.size))
+        feedback.pushInfo(self.tr(
+            "Layout in {0}: observer at ({1:.1f}, {2:.1f}), focal length {3:g} layout units "
+            "per radian, vertical exaggeration {4:g}; {5} strokes on the ground, {6} visible "
+            "parts in the layout.").format(
+                layout_crs.authid(), view.layout_origin[0], view.layout_origin[1],
+                view.focal_length, view.vertical_exaggeration, len(result.table),
+                result.table.part_stroke.size))
+        for s in result.stats:
+            if not s.drawn:
+                feedback.pushInfo(self.tr("{0}: not drawn.").format(s.stroke_type))
+                continue
+            feedback.pushInfo(self.tr(
+                "{0}: tolerance {1:g}, {2} core cells ({3:.2f} % of the valid samples), {4} "
+                "p-strokes over {5} cells.").format(s.stroke_type, s.tolerance, s.n_core,
+                                                  s.core_share, s.n_strokes, s.n_stroke_cells))
