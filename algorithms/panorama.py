@@ -7,7 +7,6 @@ ground (3-D, the DEM's CRS) and the drawing (the layout).  The layout records it
 section 9) so that other layers can be placed into it.  Nothing is written until everything is
 computed; a cancel or an error leaves no output.
 """
-import hashlib
 import math
 
 import numpy as np
@@ -32,10 +31,10 @@ from qgis.core import (
     QgsWkbTypes,
 )
 
-from ..core import corecells, panorama, strokes
+from ..core import corecells, panorama, strokes, view_record
 from ..core.errors import Cancelled
 from . import common_parameters as common
-from . import dem_reading, rating_input, style_variants, styles
+from . import dem_reading, rating_input, style_variants, styles, view_record_store
 from .base import TerrainSketchAlgorithm
 from .compat import FIELD_DOUBLE
 from .sketch import STAT_NAMES, stroke_fields
@@ -60,14 +59,6 @@ def panorama_fields(cueing):
     if cueing != style_variants.DEPTH_OFF:
         style_variants.add_depth_field(fields)
     return fields
-
-
-def dem_digest(dem, valid):
-    """blake2b of the valid elevations and the mask, as any_direction.cache_key hashes them."""
-    digest = hashlib.blake2b(digest_size=20)
-    digest.update(np.ascontiguousarray(np.where(valid, dem, 0.0)).tobytes())
-    digest.update(np.packbits(valid).tobytes())
-    return digest.hexdigest()
 
 
 def _wgs84():
@@ -378,9 +369,15 @@ class Panorama(TerrainSketchAlgorithm):
         self._report(result, params, layout_crs, steps)
 
         fields = panorama_fields(cueing)
-        record = self._record(layer, band, z_factor, dem, valid, info, layout_crs, result)
+        record = result.view.record(
+            dem_source=layer.source(), band=band, z_factor=z_factor,
+            dem_crs=dem_crs.toWkt() if dem_crs.isValid() else "",
+            dem_crs_authid=dem_crs.authid() if dem_crs.isValid() else "",
+            digest=view_record.dem_digest(dem, valid),
+            layout_crs=layout_crs.toWkt() if layout_crs.isValid() else "",
+            layout_crs_authid=layout_crs.authid() if layout_crs.isValid() else "")
         wall, cpu = self._write(parameters, context, steps, fields, result.table, dem_crs,
-                                layout_crs, cueing)
+                                layout_crs, cueing, record)
         result.times["writing"] = (wall, cpu)
         self.stage_times = dict(result.times)
         steps.pushInfo(self.tr("Stage times (wall clock, s): {0}.").format(", ".join(
@@ -395,8 +392,10 @@ class Panorama(TerrainSketchAlgorithm):
                 outputs["{0}_{1}".format(stat, key)] = value
         return outputs
 
-    def _write(self, parameters, context, feedback, fields, table, dem_crs, layout_crs, cueing):
-        """Both outputs, every feature with its WKB built in NumPy; (wall, cpu) seconds."""
+    def _write(self, parameters, context, feedback, fields, table, dem_crs, layout_crs, cueing,
+               record):
+        """Both outputs, every feature with its WKB built in NumPy, the layout with its view
+        record; (wall, cpu) seconds."""
         import time
         wall, cpu = time.perf_counter(), time.process_time()
         sink, strokes_id = self.parameterAsSink(
@@ -409,6 +408,8 @@ class Panorama(TerrainSketchAlgorithm):
             layout_crs)
         if layout_sink is None:
             raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_LAYOUT))
+        # Stored with the layout when the outputs are committed (none on cancel or error).
+        view_record_store.attach(self, self.OUTPUT_LAYOUT, record, context, feedback)
         skyline = table.stroke_type == panorama.SKYLINE
         max_rating = np.where(skyline, np.nan, table.max_rating)
         columns = [table.stroke_type.tolist(), table.profile.tolist(), table.first_cell.tolist(),
@@ -440,21 +441,6 @@ class Panorama(TerrainSketchAlgorithm):
         self.check_cancelled(feedback)
         self._dest_ids = [strokes_id, layout_id]
         return time.perf_counter() - wall, time.process_time() - cpu
-
-    def _record(self, layer, band, z_factor, dem, valid, info, layout_crs, result):
-        """The layout's view record (VIEW_RECORD.md), kind "panorama"."""
-        crs = layer.crs()
-        record = {
-            "format": "terrain-sketch-view", "version": 1,
-            "dem": {"source": layer.source(), "band": int(band), "z_factor": float(z_factor),
-                    "shape": [int(dem.shape[0]), int(dem.shape[1])],
-                    "geotransform": [float(v) for v in info.geotransform],
-                    "crs": crs.toWkt(), "crs_authid": crs.authid(),
-                    "digest": dem_digest(dem, valid)},
-            "layout_crs": layout_crs.toWkt(), "layout_crs_authid": layout_crs.authid(),
-        }
-        record.update(result.view.record())
-        return record
 
     def postProcessAlgorithm(self, context, feedback):  # noqa: N802
         styles.style_outputs(self._dest_ids, context, feedback, self._renderer_for)

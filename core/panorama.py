@@ -52,7 +52,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import corecells, geodesic, layout, rating, sketch, strokes
+from . import corecells, geodesic, layout, rating, sketch, strokes, view_record
 from . import panorama_rating
 from .errors import Cancelled
 from .spacing import meridional_radius, prime_vertical_radius
@@ -521,8 +521,24 @@ class PanoramaView:
                                                az, self.r[ring[other]])
         return x, y
 
-    def record(self):
-        """The panorama's part of the view record (VIEW_RECORD.md)."""
+    def record(self, *, dem_source, band, z_factor, dem_crs, dem_crs_authid, digest, layout_crs,
+               layout_crs_authid):
+        """The layout's view record (SPEC section 9, VIEW_RECORD.md), kind "panorama",
+        validated; digest: ``view_record.dem_digest`` of the raw band and its mask."""
+        record = {
+            "format": view_record.FORMAT, "version": view_record.VERSION,
+            "dem": {"source": str(dem_source), "band": int(band), "z_factor": float(z_factor),
+                    "shape": [int(n) for n in self.frame.shape],
+                    "geotransform": [float(g) for g in self.frame.geotransform],
+                    "crs": str(dem_crs or ""), "crs_authid": str(dem_crs_authid or ""),
+                    "digest": str(digest)},
+            "layout_crs": str(layout_crs or ""), "layout_crs_authid": str(layout_crs_authid or ""),
+        }
+        record.update(self.view_part())
+        return view_record.validate(record)
+
+    def view_part(self):
+        """The panorama's own keys of the view record."""
         o = self.observer
         return {
             "kind": KIND,
@@ -963,3 +979,529 @@ def _skyline(view, t0, t1, b0, b1, params, depth):
                   np.zeros(n_runs, dtype=np.int64), np.zeros(n_runs), view, depth,
                   np.column_stack((x, y, zv)), offsets, points, offsets.copy(),
                   np.arange(n_runs), params)
+
+
+# ------------------------------------------------------------------------------- placement
+#
+# Other layers drawn into a panorama (SPEC sections 9 and 10).  A point at ground distance r
+# and azimuth theta from the observer, elevation z, goes to X = x_P + F (theta - A),
+# Y = y_P + F VE atan2(z' - h0, r), and is hidden when the outline of the rings nearer than r
+# (r_i < r) is drawn above it at that X by more than TOLERANCE of the drawing's height.  Lines
+# are straight between their vertices on the ground frame (the azimuthal equidistant plane),
+# split at every ray (theta_j) and ring (r_i) they cross and at the view's edges (the seam of a
+# full circle); between two splits the set of nearer rings is fixed and each of them is one
+# straight segment of the drawing, so the outline is a maximum of lines and the placed
+# segment's visible part is one interval, found exactly as the intersection of the half-lines
+# where it is above each nearer ring.
+
+DEM_SURFACE, OWN_Z, DEM_PLUS_OFFSET = 0, 1, 2
+TOLERANCE = _HIDDEN_TOLERANCE
+
+
+@dataclass
+class PlacedPoints:
+    """As core.placement.PlacedPoints: placed (had an elevation, lay in the view), visible,
+    layout x and y (NaN where not placed), the elevation used."""
+    placed: np.ndarray
+    visible: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+
+
+@dataclass
+class PlacedLines:
+    """As core.placement.PlacedLines: piece p is xy[offsets[p]:offsets[p + 1]] of input part
+    part[p], visible[p]; per input part, cut (some of it not placed) and placed."""
+    xy: np.ndarray
+    offsets: np.ndarray
+    part: np.ndarray
+    visible: np.ndarray
+    cut: np.ndarray
+    placed: np.ndarray
+
+
+def view_from_record(record, dem, valid, frame=None, progress=None, kernel=None):
+    """The :class:`PanoramaView` a panorama layout records (no rating): the DEM sampled again
+    on the recorded rings and rays from the recorded observer.  dem, valid: the raw band and
+    its mask; frame: a :class:`GroundFrame` (None: :func:`ground_frame_of_crs` from the
+    record's CRS).  Raises view_record.ViewRecordError when the rings or rays come out other
+    than recorded."""
+    record = view_record.validate(record)
+    if record["kind"] != KIND:
+        raise view_record.ViewRecordError(f"kind: {record['kind']!r} is not a panorama")
+    d = record["dem"]
+    shape = tuple(int(n) for n in d["shape"])
+    if frame is None:
+        frame = ground_frame_of_crs(d["crs"], d["geotransform"], shape)
+    z = np.where(valid, np.asarray(dem, dtype=np.float64) * float(d["z_factor"]), np.nan)
+    o = record["observer"]
+    col, row = (float(v) for v in frame.colrow(o["x"], o["y"]))
+    lon, lat = (float(v) for v in frame.lonlat(o["x"], o["y"]))
+    observer = Observer(float(o["x"]), float(o["y"]), lon, lat, col, row, float(o["ground"]),
+                        float(o["eye"]), float(o["height"]), bool(o.get("snapped", False)),
+                        (float(o["x"]), float(o["y"])))
+    rings = record["rings"]
+    params = PanoramaParams(
+        observer=(observer.x, observer.y), observer_height=observer.height,
+        azimuth=record["azimuth"], field_of_view=record["field_of_view"],
+        angular_step=record["angular_step"], min_distance=rings["min_distance"],
+        max_distance=rings["max_distance"], refraction=record["refraction"],
+        vertical_exaggeration=record["vertical_exaggeration"],
+        focal_length=record["focal_length"])
+    view = build_view(z, frame, params, rings["cell"], (o["layout_x"], o["layout_y"]),
+                      record["height_scale"], progress, observer=observer, kernel=kernel)
+    if view.theta.size != int(record["rays"]) or view.r.size != int(rings["count"]):
+        raise view_record.ViewRecordError(
+            "rings.count: the recorded view has {0} rays and {1} rings, this DEM gives {2} and "
+            "{3}".format(record["rays"], rings["count"], view.theta.size, view.r.size))
+    return view
+
+
+def ground_frame_of_crs(crs_wkt, geotransform, shape):
+    """A :class:`GroundFrame` from the DEM's CRS as WKT: geographic (or none) as WGS 84
+    coordinates; projected through PROJ (GDAL's osr, imported here only: core needs no GIS
+    library otherwise)."""
+    from osgeo import osr  # noqa: PLC0415 -- only for projected DEMs
+
+    geotransform, shape = tuple(float(g) for g in geotransform), tuple(int(n) for n in shape)
+    source = osr.SpatialReference()
+    if not crs_wkt or source.ImportFromWkt(str(crs_wkt)) != 0 or source.IsGeographic():
+        return GroundFrame(geotransform, shape)
+    source.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
+    wgs84 = osr.SpatialReference()
+    wgs84.ImportFromEPSG(4326)
+    wgs84.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
+    return GroundFrame(geotransform, shape, _transformer(osr.CoordinateTransformation(
+        source, wgs84)), _transformer(osr.CoordinateTransformation(wgs84, source)))
+
+
+def _transformer(transform):
+    def apply(x, y):
+        x = np.asarray(x, dtype=np.float64)
+        shape = x.shape
+        points = np.column_stack((x.ravel(), np.asarray(y, dtype=np.float64).ravel()))
+        if points.shape[0] == 0:
+            return np.zeros(shape), np.zeros(shape)
+        out = np.asarray(transform.TransformPoints(points), dtype=np.float64)
+        return out[:, 0].reshape(shape), out[:, 1].reshape(shape)
+    return apply
+
+
+class PanoramaPlacement:
+    """Placement into a panorama: ``place_points`` and ``place_lines`` (exact, see above).
+
+    It also has the members of core.placement's frames (frame_of_map, ground, drawn_xy,
+    drawn_y, drawn_valid, height, x_origin, x_scale, split), with u = j + 0.5 at ray j and
+    v = i + 0.5 at ring i (linear in r between rings), so generic placement code can take it;
+    generic code that interpolates lines in (u, v) draws them straight in (azimuth, distance)
+    rather than on the ground, so prefer the methods here for lines."""
+
+    def __init__(self, view, dem, valid, z_factor):
+        self.view = view
+        self.dem = np.asarray(dem, dtype=np.float64)
+        self.valid = np.asarray(valid, dtype=bool) & np.isfinite(self.dem)
+        self.z = np.where(self.valid, self.dem * float(z_factor), np.nan)
+        self.drawn_y = view.layout_y(view.alpha)
+        self.drawn_valid = view.valid.copy()
+        finite = self.drawn_y[self.drawn_valid]
+        self.height = float(finite.max() - finite.min()) if finite.size else 0.0
+        self.x_scale = view.focal_length * view.step_rad
+        self.x_origin = float(view.layout_x(0.0))
+        self.shape = view.shape
+        self.dem_shape = self.dem.shape
+        self._seg = view.valid[:, :-1] & view.valid[:, 1:]
+        self._drawn_zero = np.where(self.drawn_valid, self.drawn_y, 0.0)
+
+    @classmethod
+    def from_record(cls, record, dem, valid, frame=None, progress=None, kernel=None):
+        view = view_from_record(record, dem, valid, frame, progress, kernel)
+        return cls(view, dem, valid, record["dem"]["z_factor"])
+
+    # -- polar positions
+
+    def polar(self, x, y):
+        """(r, azimuth) of map points (the DEM's CRS) from the observer."""
+        o = self.view.observer
+        lon, lat = self.view.frame.lonlat(np.asarray(x, np.float64), np.asarray(y, np.float64))
+        r, az = geodesic.inverse(o.lon, o.lat, lon, lat)
+        return np.asarray(r, dtype=np.float64), np.asarray(az, dtype=np.float64)
+
+    def ring_coordinate(self, r):
+        """v of distances: i + 0.5 at ring i, linear between, extended beyond the ends."""
+        rings = self.view.r
+        idx = np.arange(rings.size) + 0.5
+        if rings.size == 1:
+            return 0.5 + (np.asarray(r, np.float64) - rings[0]) / max(self.view.cell, 1e-12)
+        v = np.interp(r, rings, idx)
+        first = (rings[1] - rings[0])
+        last = (rings[-1] - rings[-2])
+        v = np.where(r < rings[0], 0.5 + (r - rings[0]) / first, v)
+        return np.where(r > rings[-1], idx[-1] + (r - rings[-1]) / last, v)
+
+    def distance_of(self, v):
+        rings = self.view.r
+        idx = np.arange(rings.size) + 0.5
+        v = np.asarray(v, dtype=np.float64)
+        if rings.size == 1:
+            return rings[0] + (v - 0.5) * self.view.cell
+        r = np.interp(v, idx, rings)
+        r = np.where(v < 0.5, rings[0] + (v - 0.5) * (rings[1] - rings[0]), r)
+        return np.where(v > idx[-1], rings[-1] + (v - idx[-1]) * (rings[-1] - rings[-2]), r)
+
+    def _drawn_y(self, z, r):
+        v = self.view
+        rr = np.asarray(r, dtype=np.float64)
+        zp = apparent_elevation(np.asarray(z, dtype=np.float64), rr, v.refraction)
+        with np.errstate(invalid="ignore"):
+            return v.layout_y(np.arctan2(zp - v.observer.eye, rr))
+
+    def _elevation(self, x, y, z_own, mode, offset):
+        col, row = self.view.frame.colrow(x, y)
+        n_rows, n_cols = self.dem_shape
+        on = ((col >= -_SNAP) & (col <= n_cols + _SNAP) & (row >= -_SNAP)
+              & (row <= n_rows + _SNAP))
+        if mode == OWN_Z:
+            z = np.asarray(z_own, dtype=np.float64)
+            ok = on & np.isfinite(z)
+            return np.where(ok, z, np.nan), ok
+        z = bilinear(self.z, col, row)
+        if mode == DEM_PLUS_OFFSET:
+            z = z + float(offset)
+        return z, np.isfinite(z) & on
+
+    def _in_view(self, u, r):
+        J = self.view.theta.size
+        return (r > 0) & (u >= 0) & (u <= J)
+
+    # -- the frame members of core.placement
+
+    def frame_of_map(self, x, y):
+        r, az = self.polar(x, y)
+        return _snap_half(self.view.u_of_azimuth(az)), _snap_half(self.ring_coordinate(r))
+
+    def map_of_frame(self, u, v):
+        v_ = self.view
+        az = v_.azimuth - 0.5 * v_.field_of_view + np.asarray(u, np.float64) * v_.angular_step
+        return ground_points(v_.frame, v_.observer.lon, v_.observer.lat, az, self.distance_of(v))
+
+    def ground(self, u, v, z_own=None, mode=DEM_SURFACE, offset=0.0, need_z=True):
+        x, y = self.map_of_frame(u, v)
+        z, ok = self._elevation(x, y, z_own, mode, offset)
+        ok &= self._in_view(np.asarray(u, np.float64), self.distance_of(v))
+        return (np.where(ok, z, np.nan) if need_z else None), ok
+
+    def drawn_xy(self, u, v, z):
+        return self.view.layout_x(u), self._drawn_y(z, self.distance_of(v))
+
+    def split(self, ua, va, ub, vb):
+        """Crossings of (u, v)-straight segments with the lattice u = k + 0.5, v = d + 0.5
+        (hard) and with the view's edges u = 0 and u = J (soft): (segment, s, hard)."""
+        out = [_lattice_crossings(ua, ub, 0.5, True), _lattice_crossings(va, vb, 0.5, True)]
+        J = float(self.view.theta.size)
+        for edge in (0.0, J):
+            a, b = np.asarray(ua, np.float64), np.asarray(ub, np.float64)
+            hit = np.flatnonzero((np.minimum(a, b) < edge) & (edge < np.maximum(a, b)))
+            out.append((hit, (edge - a[hit]) / (b[hit] - a[hit]), np.zeros(hit.size, bool)))
+        return (np.concatenate([o[0] for o in out]), np.concatenate([o[1] for o in out]),
+                np.concatenate([o[2] for o in out]))
+
+    # -- visibility
+
+    def _outline_ranges(self, k, m, ta, tb, ya, yb):
+        """Visible s-range [s0, s1] (NaN: hidden) of placed segments from (t = ta, Y = ya) to
+        (tb, yb) in interval k, against the rings i < m (the outline is their maximum)."""
+        n = k.size
+        s0 = np.zeros(n)
+        s1 = np.ones(n)
+        J = self.view.theta.size
+        inside = (k >= 0) & (k < J - 1) & (m > 0)
+        idx = np.flatnonzero(inside)
+        if idx.size == 0:
+            return s0, s1
+        tol = TOLERANCE * self.height
+        Yz = self._drawn_zero
+        # Chunks of segments x all rings up to the largest m in the chunk.
+        order = idx[np.argsort(m[idx], kind="stable")]
+        chunk = max(1, 2_000_000 // max(self.view.r.size, 1))
+        for start in range(0, order.size, chunk):
+            sel = order[start:start + chunk]
+            top = int(m[sel].max())
+            ring = np.arange(top)
+            kk = k[sel][:, None]
+            use = (ring[None, :] < m[sel][:, None]) & self._seg[ring[None, :], kk]
+            y0 = Yz[ring[None, :], kk]
+            y1 = Yz[ring[None, :], kk + 1]
+            ta_, tb_ = ta[sel][:, None], tb[sel][:, None]
+            la = (1.0 - ta_) * y0 + ta_ * y1
+            lb = (1.0 - tb_) * y0 + tb_ * y1
+            g0 = ya[sel][:, None] - la + tol  # >= 0: not below ring i at s = 0
+            g1 = yb[sel][:, None] - lb + tol
+            with np.errstate(divide="ignore", invalid="ignore"):
+                root = g0 / (g0 - g1)
+            lo_bound = np.where(use & (g0 < 0) & (g1 > g0), root, -np.inf)
+            hi_bound = np.where(use & (g1 < 0) & (g0 > g1), root, np.inf)
+            never = use & (g0 < 0) & (g1 < 0)
+            lo = np.clip(lo_bound.max(axis=1), 0.0, 1.0)
+            hi = np.clip(hi_bound.min(axis=1), 0.0, 1.0)
+            hidden = never.any(axis=1) | (lo > hi)
+            s0[sel] = np.where(hidden, np.nan, lo)
+            s1[sel] = np.where(hidden, np.nan, hi)
+        return s0, s1
+
+    def _point_visible(self, u, r, y):
+        """Visibility of placed points at u (ray coordinate), distance r, drawn at y."""
+        J = self.view.theta.size
+        m = np.searchsorted(self.view.r, r, side="left")  # rings strictly nearer
+        k = np.floor(u - 0.5).astype(np.int64)
+        t = u - 0.5 - k
+        s0, _ = self._outline_ranges(k, m, t, t, y, y)
+        visible = np.isfinite(s0)
+        # On a ray itself the ring segments of the interval before it count as well.
+        at_ray = (t == 0) & (k >= 1) & (k <= J - 1)
+        if at_ray.any():
+            i = np.flatnonzero(at_ray)
+            s0b, _ = self._outline_ranges(k[i] - 1, m[i], np.ones(i.size), np.ones(i.size),
+                                          y[i], y[i])
+            visible[i] &= np.isfinite(s0b)
+        return visible
+
+    # -- points
+
+    def place_points(self, x, y, z_own=None, mode=DEM_SURFACE, offset=0.0):
+        """Points (the DEM's CRS) placed into the panorama, and which are visible."""
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        r, az = self.polar(x, y)
+        u = _snap_half(self.view.u_of_azimuth(az))
+        z, ok = self._elevation(x, y, z_own, mode, offset)
+        ok &= self._in_view(u, r)
+        X = self.view.layout_x(u)
+        Y = self._drawn_y(z, r)
+        visible = np.zeros(x.size, bool)
+        idx = np.flatnonzero(ok)
+        if idx.size:
+            visible[idx] = self._point_visible(u[idx], r[idx], Y[idx])
+        return PlacedPoints(ok, visible, np.where(ok, X, np.nan), np.where(ok, Y, np.nan), z)
+
+    # -- lines
+
+    def place_lines(self, x, y, offsets, z_own=None, mode=DEM_SURFACE, offset=0.0,
+                    keep_hidden=False):
+        """Polylines (the DEM's CRS; part i is x[offsets[i]:offsets[i + 1]]) split, placed and
+        cut into visible pieces (and hidden ones with keep_hidden)."""
+        seg = self.placed_segments(x, y, offsets, z_own, mode, offset)
+        return _pieces(seg["p"], seg["q"], seg["s0"], seg["s1"], seg["xa"], seg["xb"],
+                       seg["ya"], seg["yb"], seg["vertex_part"], seg["cut"], seg["placed"],
+                       keep_hidden)
+
+    def placed_segments(self, x, y, offsets, z_own=None, mode=DEM_SURFACE, offset=0.0):
+        """The placed segments of polylines, between consecutive splits, in order: a dict of
+        arrays p, q (vertex numbers), xa, ya, xb, yb (layout ends), ring_count (how many rings
+        are nearer), interval (of rays), s0, s1 (the visible part, NaN: hidden), and per
+        vertex vertex_part, per input part cut and placed."""
+        view = self.view
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        offsets = np.asarray(offsets, dtype=np.int64)
+        n_parts = offsets.size - 1
+        own = None if z_own is None else np.asarray(z_own, dtype=np.float64)
+        counts = np.diff(offsets)
+        owner = np.repeat(np.arange(n_parts), counts)
+        r, az = self.polar(x, y)
+        east, north = r * np.sin(np.radians(az)), r * np.cos(np.radians(az))
+        a = np.flatnonzero(owner[:-1] == owner[1:]) if x.size else np.zeros(0, np.int64)
+        b = a + 1
+        seg, s = self._line_crossings(east[a], north[a], east[b], north[b])
+        # Vertices along each part: segment starts, crossings, each part's last vertex.
+        last = (offsets[1:] - 1)[counts > 0]
+        v_from = np.concatenate((a, a[seg], last))
+        v_to = np.concatenate((b, b[seg], last))
+        v_s = np.concatenate((np.zeros(a.size), s, np.zeros(last.size)))
+        order = np.lexsort((v_s, v_from))
+        v_from, v_to, v_s = v_from[order], v_to[order], v_s[order]
+        ve = east[v_from] + v_s * (east[v_to] - east[v_from])
+        vn = north[v_from] + v_s * (north[v_to] - north[v_from])
+        vpart = owner[v_from] if v_from.size else np.zeros(0, np.int64)
+        keep = np.ones(ve.size, bool)
+        if ve.size:
+            keep[1:] = ~((vpart[1:] == vpart[:-1]) & (ve[1:] == ve[:-1]) & (vn[1:] == vn[:-1]))
+        v_from, v_to, v_s, ve, vn, vpart = (q[keep] for q in (v_from, v_to, v_s, ve, vn, vpart))
+        vr = np.hypot(ve, vn)
+        vaz = np.degrees(np.arctan2(ve, vn)) % 360.0
+        # Ground positions: input vertices as given, crossings from the ground frame.
+        vx = np.where(v_s == 0, x[v_from], np.nan)
+        vy = np.where(v_s == 0, y[v_from], np.nan)
+        new = v_s > 0
+        if new.any():
+            vx[new], vy[new] = ground_points(view.frame, view.observer.lon, view.observer.lat,
+                                             vaz[new], vr[new])
+        vz_own = None
+        if own is not None:
+            vz_own = np.where(v_s == 0, own[v_from], own[v_from] + v_s * (own[v_to] - own[v_from]))
+        vz, vok = self._elevation(vx, vy, vz_own, mode, offset)
+        vY = self._drawn_y(vz, vr)
+        # Pieces between consecutive vertices of a part.
+        p = np.flatnonzero(vpart[:-1] == vpart[1:]) if ve.size else np.zeros(0, np.int64)
+        q = p + 1
+        me, mn = 0.5 * (ve[p] + ve[q]), 0.5 * (vn[p] + vn[q])
+        mr = np.hypot(me, mn)
+        maz = np.degrees(np.arctan2(me, mn)) % 360.0
+        mu = view.u_of_azimuth(maz)
+        # u of the ends, on the middle's side of the seam.
+        step = view.angular_step
+        ua = mu + ((vaz[p] - maz + 180.0) % 360.0 - 180.0) / step
+        ub = mu + ((vaz[q] - maz + 180.0) % 360.0 - 180.0) / step
+        mx, my = ground_points(view.frame, view.observer.lon, view.observer.lat, maz, mr)
+        mz_own = None if vz_own is None else 0.5 * (vz_own[p] + vz_own[q])
+        _, mok = self._elevation(mx, my, mz_own, mode, offset)
+        good = vok[p] & vok[q] & mok & self._in_view(mu, mr) & (mr > 0)
+        cut = np.zeros(n_parts, bool)
+        cut[vpart[p[~good]]] = True
+        cut[np.flatnonzero(counts < 2)] = True
+        p, q, ua, ub, mu, mr = p[good], q[good], ua[good], ub[good], mu[good], mr[good]
+        placed = np.zeros(n_parts, bool)
+        placed[vpart[p]] = True
+        k = np.floor(mu - 0.5).astype(np.int64)
+        m = np.searchsorted(view.r, mr, side="left")
+        ta, tb = ua - 0.5 - k, ub - 0.5 - k
+        ya, yb = vY[p], vY[q]
+        s0, s1 = self._outline_ranges(k, m, ta, tb, ya, yb)
+        return {"p": p, "q": q, "xa": view.layout_x(ua), "xb": view.layout_x(ub), "ya": ya,
+                "yb": yb, "ring_count": m, "interval": k, "s0": s0, "s1": s1,
+                "vertex_part": vpart, "cut": cut, "placed": placed}
+
+    def _line_crossings(self, ea, na, eb, nb):
+        """(segment, s) of the crossings of ground-frame segments with the rays, the rings
+        and the view's edges (the seam), 0 < s < 1."""
+        view = self.view
+        de, dn = eb - ea, nb - na
+        out_seg, out_s = [], []
+        # Rays (and the edges u = 0, u = J): the segment's azimuth sweep, the shorter way.
+        aza = np.degrees(np.arctan2(ea, na)) % 360.0
+        azb = np.degrees(np.arctan2(eb, nb)) % 360.0
+        ua = view.u_of_azimuth(aza)
+        sweep = ((azb - aza + 180.0) % 360.0 - 180.0) / view.angular_step
+        ub = ua + sweep
+        lo, hi = np.minimum(ua, ub), np.maximum(ua, ub)
+        J = view.theta.size
+        for offset_, period in ((0.5, 1.0), (0.0, float(J))):
+            first = np.floor((lo - offset_) / period) + 1
+            last = np.ceil((hi - offset_) / period) - 1
+            count = np.where(hi > lo, np.maximum(last - first + 1, 0), 0).astype(np.int64)
+            seg = np.repeat(np.arange(ea.size), count)
+            start = np.cumsum(count) - count
+            line = first[seg] + (np.arange(seg.size) - start[seg])
+            u_line = line * period + offset_
+            phi = np.radians(view.azimuth - 0.5 * view.field_of_view + u_line * view.angular_step)
+            sin_p, cos_p = np.sin(phi), np.cos(phi)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = -(ea[seg] * cos_p - na[seg] * sin_p) / (de[seg] * cos_p - dn[seg] * sin_p)
+            ok = (s > 0) & (s < 1)
+            out_seg.append(seg[ok])
+            out_s.append(s[ok])
+        # Rings: |A + s D| = r_i.
+        aa = de * de + dn * dn
+        bb = ea * de + na * dn
+        cc = ea * ea + na * na
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_closest = np.clip(np.where(aa > 0, -bb / aa, 0.0), 0.0, 1.0)
+        r_min = np.sqrt(np.maximum(cc + 2 * bb * s_closest + aa * s_closest ** 2, 0.0))
+        r_max = np.maximum(np.sqrt(cc), np.sqrt(cc + 2 * bb + aa))
+        i_lo = np.searchsorted(view.r, r_min, side="left")
+        i_hi = np.searchsorted(view.r, r_max, side="right")
+        count = np.maximum(i_hi - i_lo, 0)
+        seg = np.repeat(np.arange(ea.size), count)
+        start = np.cumsum(count) - count
+        ring = i_lo[seg] + (np.arange(seg.size) - start[seg])
+        rr = view.r[ring]
+        disc = bb[seg] ** 2 - aa[seg] * (cc[seg] - rr * rr)
+        root = np.sqrt(np.maximum(disc, 0.0))
+        for sign in (-1.0, 1.0):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = (-bb[seg] + sign * root) / aa[seg]
+            ok = (disc >= 0) & (s > 0) & (s < 1) & (aa[seg] > 0)
+            out_seg.append(seg[ok])
+            out_s.append(s[ok])
+        return np.concatenate(out_seg), np.concatenate(out_s)
+
+
+def _pieces(p, q, s0, s1, Xa, Xb, ya, yb, vpart, cut, placed, keep_hidden):
+    """Placed segments p -> q (vertex indices, in order) with visible ranges [s0, s1] as
+    polylines: runs of touching intervals of one flag, per part."""
+    n = p.size
+    hidden_all = ~np.isfinite(s0)
+    s0f = np.where(hidden_all, 1.0, s0)
+    s1f = np.where(hidden_all, 1.0, s1)
+    lo = np.column_stack((np.zeros(n), s0f, s1f)).ravel()
+    hi = np.column_stack((s0f, s1f, np.ones(n))).ravel()
+    flag = np.tile(np.array([False, True, False]), n)
+    seg = np.repeat(np.arange(n), 3)
+    keep = hi > lo
+    if not keep_hidden:
+        keep &= flag
+    seg, lo, hi, flag = seg[keep], lo[keep], hi[keep], flag[keep]
+    if seg.size == 0:
+        return PlacedLines(np.zeros((0, 2)), np.zeros(1, np.int64), np.zeros(0, np.int64),
+                           np.zeros(0, bool), cut, placed)
+    # A piece continues across consecutive segments (q of one is p of the next, same X there:
+    # not across the seam) and within a segment.
+    cont = np.zeros(seg.size, bool)
+    joined = np.zeros(n, bool)
+    if n > 1:
+        joined[1:] = (p[1:] == q[:-1]) & (Xa[1:] == Xb[:-1])
+    cont[1:] = ((flag[1:] == flag[:-1]) & (hi[:-1] == 1.0) & (lo[1:] == 0.0)
+                & (seg[1:] == seg[:-1] + 1) & joined[seg[1:]]) | (
+        (seg[1:] == seg[:-1]) & (flag[1:] == flag[:-1]) & (lo[1:] == hi[:-1]))
+    starts = ~cont
+    t = np.column_stack((lo, hi)).ravel()
+    sg = np.repeat(seg, 2)
+    use = np.column_stack((starts, np.ones(seg.size, bool))).ravel()
+    first = np.column_stack((starts, np.zeros(seg.size, bool))).ravel()
+    t, sg, first = t[use], sg[use], first[use]
+    px = np.where(t == 0, Xa[sg], np.where(t == 1, Xb[sg], Xa[sg] + t * (Xb[sg] - Xa[sg])))
+    py = np.where(t == 0, ya[sg], np.where(t == 1, yb[sg], ya[sg] + t * (yb[sg] - ya[sg])))
+    piece_start = np.flatnonzero(first)
+    offsets = np.append(piece_start, px.size)
+    part = vpart[p[sg[piece_start]]]
+    return PlacedLines(np.column_stack((px, py)), offsets, part, flag[starts], cut, placed)
+
+
+def _snap_half(values):
+    """Positions within _SNAP of a lattice line (x.5) put exactly on it."""
+    centre = np.floor(values) + 0.5
+    return np.where(np.abs(values - centre) < _SNAP, centre, values)
+
+
+def _lattice_crossings(a, b, offset, hard):
+    """(segment, s, hard) for every line x = k + offset strictly between a and b."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    first = np.floor(lo - offset) + 1
+    last = np.ceil(hi - offset) - 1
+    count = np.where(hi > lo, np.maximum(last - first + 1, 0), 0).astype(np.int64)
+    seg = np.repeat(np.arange(a.size), count)
+    start = np.cumsum(count) - count
+    k = first[seg] + (np.arange(seg.size) - start[seg])
+    return seg, (k + offset - a[seg]) / (b[seg] - a[seg]), np.full(seg.size, hard)
+
+
+def placement_frame(record, dem, valid, frame=None):
+    """The :class:`PanoramaPlacement` of a panorama layout's view record (SPEC section 10):
+    dem, valid: the raw band and its mask the record names; frame: a :class:`GroundFrame`
+    (None: from the record's CRS)."""
+    return PanoramaPlacement.from_record(record, dem, valid, frame)
+
+
+def place_points(record, dem, valid, x, y, z_own=None, mode=DEM_SURFACE, offset=0.0,
+                 frame=None):
+    """Points (x, y in the DEM's CRS) placed into the panorama the record describes."""
+    return placement_frame(record, dem, valid, frame).place_points(x, y, z_own, mode, offset)
+
+
+def place_lines(record, dem, valid, x, y, offsets, z_own=None, mode=DEM_SURFACE, offset=0.0,
+                keep_hidden=False, frame=None):
+    """Polylines (the DEM's CRS) placed into the panorama the record describes."""
+    return placement_frame(record, dem, valid, frame).place_lines(
+        x, y, offsets, z_own, mode, offset, keep_hidden)
