@@ -152,19 +152,17 @@ def renderer_for(depth_cueing=DEPTH_OFF, neg_parallel=NEG_PARALLEL_SOLID):
 # ---------------------------------------------------------------------------- the panorama
 
 SKYLINE_WIDTH_MM = 0.45  # the skyline a little heavier than the strokes
-SKYLINE_FAR_WIDTH_MM = 0.25
+SKYLINE_FAR_WIDTH_MM = 0.3
 
 
 def skyline_symbol(depth_cueing=DEPTH_OFF):
+    """Black and solid, heavier than the strokes; depth cueing makes it thinner far away but
+    never lighter: it is the drawing's outline, mostly at the back."""
     symbol = QgsLineSymbol.createSimple({
         "line_color": "0,0,0,255", "line_width": str(SKYLINE_WIDTH_MM), "line_width_unit": "MM",
         "line_style": "solid", "capstyle": "round", "joinstyle": "round"})
-    lighter = depth_cueing in (DEPTH_LIGHTER_THINNER, DEPTH_LIGHTER)
     thinner = depth_cueing in (DEPTH_LIGHTER_THINNER, DEPTH_THINNER)
     for layer in symbol.symbolLayers():
-        if lighter:
-            layer.setDataDefinedProperty(_property_key("StrokeColor"),
-                                         depth_colour_property("0,0,0,255"))
         if thinner:
             layer.setDataDefinedProperty(_property_key("StrokeWidth"), depth_width_property(
                 SKYLINE_WIDTH_MM, SKYLINE_FAR_WIDTH_MM))

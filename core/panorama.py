@@ -619,21 +619,23 @@ def build_view(z, frame, params, cell_size, layout_origin, layout_units_per_metr
 
 def hidden_line_intervals(alpha, valid, skyline=False, kernel=None):
     """layout.visible_intervals on the view grid (compiled when numba imports: identical
-    results): (t0, t1), and with ``skyline`` also (b0, b1), the same from the back (no farther
-    ring higher)."""
+    results): (t0, t1), and with ``skyline`` also the skyline as (ring, interval, lo, hi)
+    (see skyline_segments)."""
     if rating.choose_kernel(kernel) == "numba":
         from . import layout_numba
         alpha_t = np.ascontiguousarray(alpha.T)
         valid_t = np.ascontiguousarray(valid.T) & np.isfinite(alpha_t)
-        front = layout_numba.visible_intervals_transposed(alpha_t, valid_t)
         if not skyline:
-            return front
-        return front + layout_numba.visible_intervals_transposed(alpha_t, valid_t, True)
+            return layout_numba.visible_intervals_transposed(alpha_t, valid_t)
+        # The outline is the final envelope of the front-to-back scan: one pass for both.
+        t0, t1, (k, ring, lo, hi) = layout_numba.visible_intervals_and_outline(alpha_t,
+                                                                               valid_t)
+        return t0, t1, (ring, k, lo, hi)
     front = layout.visible_intervals(alpha, valid)
     if not skyline:
         return front
     b0, b1 = layout.visible_intervals(alpha[::-1], valid[::-1])
-    return front + (b0[::-1], b1[::-1])
+    return front + (skyline_segments(front[0], front[1], b0[::-1], b1[::-1]),)
 
 
 # ------------------------------------------------------------------------------- the sketch
@@ -816,7 +818,7 @@ def panorama(z, frame, params, cell_size, layout_origin, layout_units_per_metre=
         stages.report(0.2 * (i + 1))
     del orthogonal, parallel
     if params.skyline:
-        tables.append(_skyline(view, t0, t1, intervals[2], intervals[3], params, depth))
+        tables.append(_skyline(view, intervals[2], params, depth))
     result.table = StrokeTable.concatenate(tables)
     stages.finish()
     result.times = stages.times
@@ -951,9 +953,10 @@ def skyline_segments(t0, t1, b0, b1):
     return ring[order], k[order], lo[order], hi[order]
 
 
-def _skyline(view, t0, t1, b0, b1, params, depth):
-    """The skyline as strokes: one per run of the outline on one ring."""
-    ring, k, a, b = skyline_segments(t0, t1, b0, b1)
+def _skyline(view, segments, params, depth):
+    """The skyline as strokes, from its (ring, interval, lo, hi) pieces: one per run of the
+    outline on one ring."""
+    ring, k, a, b = segments
     if ring.size == 0:
         return StrokeTable.empty()
     joins = (ring[1:] == ring[:-1]) & (k[1:] == k[:-1] + 1) & (b[:-1] == 1.0) & (a[1:] == 0.0)

@@ -74,6 +74,31 @@ sketch() {
 sketch 0 south
 sketch 1 west
 
+# The panorama from the DEM's highest point (terrainsketch:panorama): all round, out to the
+# DEM's farthest corner, every parameter at its default.
+observer="$(/usr/bin/python3 scripts/highest_point.py "$out/jacksboro_fault_dem.tif")"
+echo "Panorama from the highest point, $observer (terrainsketch:panorama) ..."
+panorama_defaults=(--BAND=1 --METRIC=0 --Z_FACTOR=1 --OBSERVER_HEIGHT=1.7 --SNAP_RADIUS=0
+    --AZIMUTH=0 --FIELD_OF_VIEW=360 --ANGULAR_STEP=0.05 --MIN_DISTANCE=0 --MAX_DISTANCE=0
+    --REFRACTION=0.13 --VERTICAL_EXAGGERATION=1.5 --FOCAL_LENGTH=0 --TOLERANCE_MODE=0
+    --DRAW_POS_PARALLEL=1 --TOL_POS_PARALLEL=2.5
+    --EXTEND_LEFT_POS_PARALLEL=2 --EXTEND_RIGHT_POS_PARALLEL=2
+    --DRAW_POS_ORTHOGONAL=1 --TOL_POS_ORTHOGONAL=0.5
+    --EXTEND_LEFT_POS_ORTHOGONAL=2 --EXTEND_RIGHT_POS_ORTHOGONAL=2
+    --DRAW_NEG_ORTHOGONAL=1 --TOL_NEG_ORTHOGONAL=0.5
+    --EXTEND_LEFT_NEG_ORTHOGONAL=2 --EXTEND_RIGHT_NEG_ORTHOGONAL=2
+    --DRAW_NEG_PARALLEL=1 --TOL_NEG_PARALLEL=1.3
+    --EXTEND_LEFT_NEG_PARALLEL=2 --EXTEND_RIGHT_NEG_PARALLEL=2
+    --SIMPLIFY_METHOD=0 --SIMPLIFY_TOLERANCE=0 --SKYLINE=1 --DEPTH_CUEING=1)
+run_logged "$out/jacksboro_panorama.log" terrainsketch:panorama \
+    --INPUT="$out/jacksboro_fault_dem.tif" --OBSERVER="$observer" "${panorama_defaults[@]}" \
+    --OUTPUT_STROKES="$out/jacksboro_panorama_strokes.gpkg" \
+    --OUTPUT_LAYOUT="$out/jacksboro_panorama_layout.gpkg"
+grep -E "Observer at|Layout in|Stage times" "$out/jacksboro_panorama.log" \
+    | sed -E 's/^[0-9.]*//; s/^/    /'
+/usr/bin/python3 scripts/render_layout.py "$out/jacksboro_panorama_layout.gpkg" \
+    "$out/jacksboro_panorama.png" 4000 | sed 's/^/    /'
+
 cat <<EOF
 
 Demo outputs, in $out:
@@ -84,6 +109,9 @@ Demo outputs, in $out:
   jacksboro_south_layout.gpkg        the sketch seen from the south, hidden lines removed (UTM)
   jacksboro_south.png                that layout drawn by QGIS with its saved style
   jacksboro_west_strokes.gpkg, jacksboro_west_layout.gpkg, jacksboro_west.png   the same from the west
+  jacksboro_panorama_strokes.gpkg    the panorama from the highest point: its strokes on the ground
+  jacksboro_panorama_layout.gpkg     the panorama drawn all round, skyline on top (UTM, with its view record)
+  jacksboro_panorama.png             that layout drawn by QGIS with its saved style
   jacksboro_*.log                    what qgis_process reported (statistics per stroke type)
 Open the .gpkg files in QGIS: they come styled with the thesis's symbols, by stroke_type.
 EOF

@@ -75,9 +75,38 @@ run guide terrainsketch:toleranceguide --INPUT="$dem" --BAND=1 --METRIC=0 --Z_FA
 /usr/bin/python3 scripts/html_picture.py "$work/tolerance_guide.html" \
     "$pictures/tolerance_guide.png" 1000
 
+# The panorama from the highest point (terrainsketch:panorama, its defaults): all round on a
+# long page, and the view north (120 degrees) on the gallery's page.
+observer="$(/usr/bin/python3 scripts/highest_point.py "$dem")"
+panorama=(--INPUT="$dem" --OBSERVER="$observer" --BAND=1 --METRIC=0 --Z_FACTOR=1
+    --OBSERVER_HEIGHT=1.7 --SNAP_RADIUS=0 --ANGULAR_STEP=0.05 --MIN_DISTANCE=0 --MAX_DISTANCE=0
+    --REFRACTION=0.13 --VERTICAL_EXAGGERATION=1.5 --FOCAL_LENGTH=0 --TOLERANCE_MODE=0
+    --DRAW_POS_PARALLEL=1 --TOL_POS_PARALLEL=2.5
+    --EXTEND_LEFT_POS_PARALLEL=2 --EXTEND_RIGHT_POS_PARALLEL=2
+    --DRAW_POS_ORTHOGONAL=1 --TOL_POS_ORTHOGONAL=0.5
+    --EXTEND_LEFT_POS_ORTHOGONAL=2 --EXTEND_RIGHT_POS_ORTHOGONAL=2
+    --DRAW_NEG_ORTHOGONAL=1 --TOL_NEG_ORTHOGONAL=0.5
+    --EXTEND_LEFT_NEG_ORTHOGONAL=2 --EXTEND_RIGHT_NEG_ORTHOGONAL=2
+    --DRAW_NEG_PARALLEL=1 --TOL_NEG_PARALLEL=1.3
+    --EXTEND_LEFT_NEG_PARALLEL=2 --EXTEND_RIGHT_NEG_PARALLEL=2
+    --SIMPLIFY_METHOD=0 --SIMPLIFY_TOLERANCE=0 --SKYLINE=1 --DEPTH_CUEING=1)
+run panorama terrainsketch:panorama "${panorama[@]}" --AZIMUTH=0 --FIELD_OF_VIEW=360 \
+    --OUTPUT_STROKES="$work/panorama_strokes.gpkg" --OUTPUT_LAYOUT="$work/panorama_layout.gpkg"
+run export_panorama terrainsketch:exportlayout --LAYOUT="$work/panorama_layout.gpkg" \
+    --WIDTH=480 --HEIGHT=45 --MARGIN=2 --DPI=150 --OUTPUT_PNG="$pictures/panorama.png"
+run panorama_north terrainsketch:panorama "${panorama[@]}" --AZIMUTH=0 --FIELD_OF_VIEW=120 \
+    --OUTPUT_STROKES="$work/panorama_north_strokes.gpkg" \
+    --OUTPUT_LAYOUT="$work/panorama_north_layout.gpkg"
+run export_panorama_north terrainsketch:exportlayout \
+    --LAYOUT="$work/panorama_north_layout.gpkg" "${page[@]}" \
+    --OUTPUT_PNG="$pictures/panorama_north.png"
+# (Labelled summits come with terrainsketch:summits and terrainsketch:placelayer, placing
+# points through core.panorama.placement_frame; not on this branch yet: unlabelled here.)
+
 # The drawings are black and grey on white: 8-bit grey PNGs keep them under 300 KB for git.
 /usr/bin/python3 - "$pictures"/sketch_south.png "$pictures"/sketch_west.png \
-    "$pictures"/profiles_south.png <<'PY'
+    "$pictures"/profiles_south.png "$pictures"/panorama.png \
+    "$pictures"/panorama_north.png <<'PY'
 import sys
 from qgis.PyQt.QtGui import QImage
 for path in sys.argv[1:]:

@@ -710,3 +710,42 @@ def test_a_placed_line_is_split_at_the_seam():
     assert left and right
     assert min(p.min() for p in left) == pytest.approx(place.view.layout_origin[0] - half)
     assert max(p.max() for p in right) == pytest.approx(place.view.layout_origin[0] + half)
+
+
+def test_the_outline_of_one_pass_is_the_skyline_of_two():
+    """The compiled scan's final envelope (owners kept) against the parts visible from the
+    front and from the back, on random grids and a panorama."""
+    pytest.importorskip("numba")
+    from terrain_sketch.core import layout_numba
+    rng = np.random.default_rng(5)
+    z, frame = geographic_dem(hills((300, 300), [(150, 150, 600, 30), (90, 200, 900, 20)]))
+    res = run(z, frame, angular_step=2.0)
+    grids = [(res.view.alpha, res.view.valid)]
+    for _ in range(30):
+        D, K = int(rng.integers(1, 60)), int(rng.integers(2, 30))
+        Y = rng.normal(size=(D, K)).cumsum(axis=1) - np.linspace(0, 2, D)[:, None]
+        grids.append((Y, rng.random((D, K)) > 0.1))
+    for Y, ok in grids:
+        ok = ok & np.isfinite(Y)
+        t0, t1 = layout.visible_intervals(Y, ok)
+        b0, b1 = layout.visible_intervals(Y[::-1], ok[::-1])
+        want = panorama.skyline_segments(t0, t1, b0[::-1], b1[::-1])
+        a0, a1, (k, ring, lo, hi) = layout_numba.visible_intervals_and_outline(
+            np.ascontiguousarray(Y.T), np.ascontiguousarray(ok.T))
+        assert np.array_equal(a0, t0, equal_nan=True) and np.array_equal(a1, t1, equal_nan=True)
+        assert np.array_equal(ring, want[0]) and np.array_equal(k, want[1])
+        assert np.allclose(lo, want[2], atol=1e-12) and np.allclose(hi, want[3], atol=1e-12)
+    # an envelope too rich for the kept capacity is done again from the back: the tangents
+    # of a convex curve, each on top near its own point
+    D = 3 * layout_numba.OUTLINE_CAPACITY
+    td = (np.arange(D) + 0.5) / D
+    f, slope = (td - 0.5) ** 2, 2 * (td - 0.5)
+    Y = np.column_stack((f - slope * td, f + slope * (1 - td)))
+    ok = np.ones_like(Y, bool)
+    t0, t1 = layout.visible_intervals(Y, ok)
+    b0, b1 = layout.visible_intervals(Y[::-1], ok[::-1])
+    want = panorama.skyline_segments(t0, t1, b0[::-1], b1[::-1])
+    _, _, (k, ring, lo, hi) = layout_numba.visible_intervals_and_outline(
+        np.ascontiguousarray(Y.T), np.ascontiguousarray(ok.T))
+    assert want[0].size > layout_numba.OUTLINE_CAPACITY
+    assert np.array_equal(ring, want[0]) and np.allclose(lo, want[2], atol=1e-12)
