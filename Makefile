@@ -6,7 +6,7 @@
 #                chroot (scripts/qgis340_chroot.sh; built once into /var/cache/terrain-sketch,
 #                skipped with a message where that is impossible; QGIS340=no skips it)
 #   make test-qgis340   only the QGIS 3.40 part
-#   make bench   run the rating benchmark
+#   make bench   run the rating benchmark, then the panorama's (bench/bench_panorama.py)
 #
 # Debian packages are installed only when one is missing (apt-get update first; sudo unless
 # root).  Test tools go into .venv, made from Debian's Python (/usr/bin/python3, the one with
@@ -82,6 +82,7 @@ $(BENCH_STAMP): requirements-bench.txt $(VENV_STAMP)
 
 bench: $(BENCH_STAMP)
 	$(VENV_PYTHON) bench/bench_rating.py $(BENCH_ARGS)
+	$(VENV_PYTHON) bench/bench_panorama.py $(PANORAMA_BENCH_ARGS)
 
 clean:
 	rm -rf build $(DIST_DIR) $(VENV) .pytest_cache .hypothesis test/.hypothesis

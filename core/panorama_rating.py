@@ -82,18 +82,32 @@ def _numba_rate(z, x, valid, metric, progress):
 
 
 def _block_size(n):
+    """A power of two near sqrt(n / 2): each step scans a profile's block minima and refreshes
+    a few blocks, a refresh (a gather and an argmin) costing more per cell than the scan."""
     block = 4
-    while block * block < n:
+    while 2 * block * block < n:
         block *= 2
     return block
 
 
 def _visvalingam(z, x, valid, use_distance, progress):
-    """All profiles in lockstep: each step eliminates one point of every profile that has one."""
+    """All profiles in lockstep: each step eliminates one point of every profile that has one.
+    Profiles are taken in the order of their number of candidates, most first, so that the
+    ones still running are a prefix (slices, not gathers)."""
+    n_prof, n = z.shape
+    if n < 3 or n_prof == 0:
+        return np.where(valid, 0.0, np.nan)
+    inner = valid[:, 1:-1] & valid[:, :-2] & valid[:, 2:]
+    order = np.argsort(-inner.sum(axis=1), kind="stable")
+    rated_rows = _visvalingam_sorted(z[order], x, valid[order], use_distance, progress)
+    out = np.empty_like(rated_rows)
+    out[order] = rated_rows
+    return out
+
+
+def _visvalingam_sorted(z, x, valid, use_distance, progress):
     n_prof, n = z.shape
     out = np.where(valid, 0.0, np.nan)
-    if n < 3 or n_prof == 0:
-        return out
     left = np.zeros_like(valid)
     left[:, 1:] = valid[:, :-1]
     right = np.zeros_like(valid)
@@ -134,11 +148,12 @@ def _visvalingam(z, x, valid, use_distance, progress):
     row_blocks = block_min.reshape(n_prof, n_blocks)
     first_block = np.arange(n_prof) * n_blocks
     steps = int(remaining.max()) if n_prof else 0
+    neg_remaining = -remaining  # increasing: the profiles are sorted
     for step in range(steps):
         if progress is not None and step % 64 == 0 and progress(step / steps) is False:
             raise Cancelled()
-        live = np.flatnonzero(remaining > step)
-        blk = first_block[live] + row_blocks[live].argmin(axis=1)
+        live = int(np.searchsorted(neg_remaining, -step, side="left"))
+        blk = first_block[:live] + row_blocks[:live].argmin(axis=1)
         b = blk * block + block_arg[blk]
         least = block_min[blk]
         run = run_of[b]
@@ -154,12 +169,16 @@ def _visvalingam(z, x, valid, use_distance, progress):
         nxt[a] = c
         prev[c] = a
         nb = np.concatenate((a, c))
-        nb = nb[np.isfinite(key[nb])]  # ends and eliminated points are not candidates
+        nb_owner = np.concatenate((blk, blk))
+        candidate = np.isfinite(key[nb])  # ends and eliminated points are not candidates
+        nb, nb_owner = nb[candidate], nb_owner[candidate]
         new_area = _area(zf, xf, col, prev[nb], nb, nxt[nb])
         area[nb] = new_area
         last_sign[nb] = np.where(new_area != 0, np.sign(new_area), last_sign[nb])
         key[nb] = _key(new_area, zf, xf, col, prev[nb], nxt[nb], use_distance)
-        touched = np.concatenate((blk, nb // block))  # repeats are harmless
+        nb_block = nb // block
+        # b's block and the neighbours' other blocks
+        touched = np.concatenate((blk, nb_block[nb_block != nb_owner]))
         rows = block_keys[touched]
         block_arg[touched] = rows.argmin(axis=1)
         block_min[touched] = rows[np.arange(touched.size), block_arg[touched]]
