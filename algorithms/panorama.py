@@ -31,7 +31,7 @@ from qgis.core import (
     QgsWkbTypes,
 )
 
-from ..core import corecells, panorama, strokes, view_record
+from ..core import corecells, panorama, view_record
 from ..core.errors import Cancelled
 from . import common_parameters as common
 from . import dem_reading, rating_input, style_variants, styles, view_record_store
@@ -41,13 +41,10 @@ from .sketch import STAT_NAMES, stroke_fields
 
 # Memory per sample of the view grid, measured (peak RSS over samples, 360 x 0.05 degrees to
 # 100 km on the 3" Alps mosaic): the grids of elevations, angles, ratings and visibility.
-BYTES_PER_SAMPLE = 160
-# Readable panoramas (docs/panorama.md shows them): a 360-degree view at 0.05 degrees holds
-# millions of samples, most far away, so the sketch's tick-like orthogonal strokes (one cell
-# extended by one) become dots; grown in full along the rings, at a smaller share, they draw the
-# spurs and valleys as arcs.
-PANORAMA_SHARES = (2.5, 0.5, 0.5, 1.3)
-PANORAMA_EXTEND = (strokes.FULL, strokes.FULL, strokes.FULL, strokes.FULL)
+BYTES_PER_SAMPLE = 160  # measured 110 (1.2 GB for 9.1 million samples), with room
+# The panorama's own defaults of the sketch's parameters (see core.panorama).
+PANORAMA_SHARES = panorama.PANORAMA_SHARES
+PANORAMA_EXTEND = panorama.PANORAMA_EXTEND
 DEPTH_FIELD = style_variants.DEPTH_FIELD
 DISTANCE_FIELD = "distance"
 _WKB_LINESTRING, _WKB_LINESTRING_Z = 2, 1002

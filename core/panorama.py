@@ -134,6 +134,14 @@ def geographic_cell_size(lat, dx_deg, dy_deg):
 # ------------------------------------------------------------------------------- parameters
 
 
+# Readable panoramas (docs/panorama.md): a 360-degree view at 0.05 degrees holds millions of
+# samples, most far away, and the sketch's tick-like orthogonal strokes (a cell extended by one)
+# become dots; at a smaller share and grown in full along the rings they draw spurs and valleys
+# as arcs.  The silhouettes keep the thesis's share (table 4.2).
+PANORAMA_SHARES = (2.5, 0.5, 0.5, 1.3)
+PANORAMA_EXTEND = (strokes.FULL, strokes.FULL, strokes.FULL, strokes.FULL)
+
+
 @dataclass
 class PanoramaParams:
     observer: tuple  # (x, y) in the DEM's CRS
@@ -150,9 +158,9 @@ class PanoramaParams:
     metric: int = rating.AREA
     tolerance_mode: int = corecells.SHARE
     draw: tuple = (True, True, True, True)
-    tolerances: tuple = corecells.THESIS_SHARES
-    extend_left: tuple = sketch.THESIS_EXTEND_LEFT
-    extend_right: tuple = sketch.THESIS_EXTEND_RIGHT
+    tolerances: tuple = PANORAMA_SHARES
+    extend_left: tuple = PANORAMA_EXTEND
+    extend_right: tuple = PANORAMA_EXTEND
     simplify_method: int = 0
     simplify_tolerance: float = 0.0  # layout units; 0: off
     skyline: bool = True

@@ -557,7 +557,7 @@ def test_shares_count_the_valid_samples_and_strokes_run_along_rings():
     z[:, 400:] = np.nan
     res = run(z, frame, observer=frame.xy(250, 250), angular_step=1.0)
     n_valid = int(res.view.valid.sum())
-    for stats, share in zip(res.stats, (2.5, 0.9, 1.0, 1.3)):
+    for stats, share in zip(res.stats, panorama.PANORAMA_SHARES):
         assert abs(stats.n_core - share / 100 * n_valid) <= 0.002 * n_valid + 1
     o = res.view.observer
     for s in res.strokes[:: max(1, len(res.strokes) // 200)]:
