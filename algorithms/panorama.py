@@ -12,6 +12,7 @@ import math
 import numpy as np
 from osgeo import osr
 from qgis.core import (
+    Qgis,
     QgsCoordinateReferenceSystem,
     QgsCoordinateTransform,
     QgsFeature,
@@ -24,6 +25,7 @@ from qgis.core import (
     QgsProcessingMultiStepFeedback,
     QgsProcessingOutputNumber,
     QgsProcessingParameterBoolean,
+    QgsProcessingParameterDefinition,
     QgsProcessingParameterEnum,
     QgsProcessingParameterFeatureSink,
     QgsProcessingParameterNumber,
@@ -173,20 +175,21 @@ class Panorama(TerrainSketchAlgorithm):
             "from north. <b>Field of view</b>: degrees across (360: all round, with the seam "
             "straight behind you). <b>Angular step</b>: degrees between rays; smaller is finer "
             "and slower.</p>"
-            "<p><b>Minimum distance</b> (m, 0 = two cells) and <b>maximum distance</b> (m, 0 = "
+            "<p><b>Minimum distance</b> (m, 0 = two cells) and <b>Maximum distance</b> (m, 0 = "
             "the DEM's farthest corner): the first and last ring; rings beyond the DEM are "
             "empty. Rings are one cell apart, farther away the ray spacing apart.</p>"
-            "<p><b>Refraction</b> k (default 0.13): the earth's curvature lowers a point at "
+            "<p><b>Refraction coefficient</b> k (default 0.13): the earth's curvature lowers a point at "
             "distance d by d&sup2; (1 - k) / (2 &times; 6371 km), about 683 m at 100 km.</p>"
             "<p><b>Vertical exaggeration</b> (default 1.5: panorama drawings are commonly 1.3 "
-            "to 2 times higher than true) and <b>focal length</b> (layout units per radian, 0 = "
+            "to 2 times higher than true) and <b>Focal length</b> (layout units per radian, 0 = "
             "neighbouring rays one cell apart).</p>") + common.help_tolerances() + \
             common.help_draw() + common.help_extensions() + self.tr(
             "<p>In a panorama the defaults differ from the sketch's: the orthogonal types at "
             "0.5 % and every type extended in full, since a one-cell tick is a dot at 0.05 "
             "degrees.</p>"
             "<p><b>Simplify strokes with</b> Visvalingam (an area) or Douglas-Peucker (a "
-            "distance) and its <b>tolerance</b> in layout units (0 = off).</p>"
+            "distance) and the <b>Stroke simplification tolerance</b> in layout units (0 = "
+            "off).</p>"
             "<p><b>Draw the skyline</b>: the upper outline of all rings, stroke type "
             "'skyline'. <b>Depth cueing</b>: strokes lighter and/or thinner with distance "
             "(field <i>depth</i>, 0 at the nearest ring, 1 at the farthest).</p>"
@@ -218,8 +221,9 @@ class Panorama(TerrainSketchAlgorithm):
         self.addParameter(observer)
         number(self.OBSERVER_HEIGHT, "Observer height above the ground (m)", 1.7, 0.0, None,
                "The eye above the DEM's surface.")
-        number(self.SNAP_RADIUS, "Snap to the highest cell within (m, 0 = off)", 0.0, 0.0, None,
-               "Moves the observer to the highest cell centre within this distance first.")
+        number(self.SNAP_RADIUS, "Snap radius: to the highest cell within (m, 0 = off)", 0.0,
+               0.0, None, "Moves the observer to the highest cell centre within this distance "
+               "first.")
         number(self.AZIMUTH, "Azimuth at the centre of the view (degrees from north)", 0.0,
                -360.0, 360.0, "Clockwise from north; a 360-degree view has its seam behind.")
         number(self.FIELD_OF_VIEW, "Field of view (degrees)", 360.0, 0.0, 360.0,
@@ -265,6 +269,8 @@ class Panorama(TerrainSketchAlgorithm):
         self.addParameter(QgsProcessingParameterFeatureSink(
             self.OUTPUT_LAYOUT, self.tr("Panorama layout"),
             QgsProcessing.SourceType.TypeVectorLine))
+        self._advanced(self.MIN_DISTANCE, self.REFRACTION, self.FOCAL_LENGTH,
+                       self.SIMPLIFY_METHOD, self.SIMPLIFY_TOLERANCE)
         for i, key in enumerate(corecells.TYPE_KEYS):
             for stat, what in STAT_NAMES:
                 self.addOutput(QgsProcessingOutputNumber(
@@ -274,6 +280,16 @@ class Panorama(TerrainSketchAlgorithm):
     def _help(self, parameter, text):
         if text and hasattr(parameter, "setHelp"):
             parameter.setHelp(self.tr(text))
+
+    def _advanced(self, *names):
+        """Rarely changed parameters: into the dialog's Advanced box."""
+        try:
+            flag = Qgis.ProcessingParameterFlag.Advanced  # QGIS >= 3.36
+        except AttributeError:
+            flag = QgsProcessingParameterDefinition.FlagAdvanced
+        for name in names:
+            definition = self.parameterDefinition(name)
+            definition.setFlags(definition.flags() | flag)
 
     # ------------------------------------------------------------------ checks
 

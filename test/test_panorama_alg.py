@@ -273,3 +273,31 @@ def test_qgis_process_draws_a_panorama_of_a_real_summit(qgis_process, tmp_path):
     layout = QgsVectorLayer(str(tmp_path / "cheiron_layout.gpkg"), "layout", "ogr")
     record = view_record_store.read(layout)
     assert record["rays"] == 900 and record["observer"]["ground"] == pytest.approx(1758.0)
+
+
+def test_help_explains_every_parameter(terrain_sketch_provider):
+    """As the other algorithms: each parameter's label starts with words the help shows in
+    bold, and each has a tooltip help where QGIS has them."""
+    alg = terrain_sketch_provider.algorithm("panorama")
+    text = alg.shortHelpString()
+    assert len(text) > 2000 and "<h3>" in text
+    words_of = {
+        "INPUT": "Elevation model", "BAND": "Band", "METRIC": "Rating metric",
+        "Z_FACTOR": "Z factor", "OBSERVER": "Observer", "OBSERVER_HEIGHT": "Observer height",
+        "SNAP_RADIUS": "Snap radius", "AZIMUTH": "Azimuth", "FIELD_OF_VIEW": "Field of view",
+        "ANGULAR_STEP": "Angular step", "MIN_DISTANCE": "Minimum distance",
+        "MAX_DISTANCE": "Maximum distance", "REFRACTION": "Refraction coefficient",
+        "VERTICAL_EXAGGERATION": "Vertical exaggeration", "FOCAL_LENGTH": "Focal length",
+        "TOLERANCE_MODE": "Tolerances as", "DRAW": "Draw", "TOL": "Tolerance",
+        "EXTEND": "Extend", "SIMPLIFY_METHOD": "Simplify strokes with",
+        "SIMPLIFY_TOLERANCE": "Stroke simplification tolerance", "SKYLINE": "Draw the skyline",
+        "DEPTH_CUEING": "Depth cueing", "OUTPUT_STROKES": "Strokes on the ground",
+        "OUTPUT_LAYOUT": "Panorama layout"}
+    for parameter in alg.parameterDefinitions():
+        key = parameter.name()
+        words = words_of.get(key, words_of.get(key.split("_")[0]))
+        assert parameter.description().startswith(words), (key, parameter.description())
+        assert "<b>" + words in text, (key, words)
+    assert alg.parameterDefinition("OBSERVER").type() == "point"
+    flags = alg.parameterDefinition("REFRACTION").flags()
+    assert int(flags) & 0x2  # advanced (FlagAdvanced / Qgis.ProcessingParameterFlag.Advanced)
