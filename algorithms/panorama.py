@@ -178,8 +178,9 @@ class Panorama(TerrainSketchAlgorithm):
             "<p><b>Minimum distance</b> (m, 0 = two cells) and <b>Maximum distance</b> (m, 0 = "
             "the DEM's farthest corner): the first and last ring; rings beyond the DEM are "
             "empty. Rings are one cell apart, farther away the ray spacing apart.</p>"
-            "<p><b>Refraction coefficient</b> k (default 0.13): the earth's curvature lowers a point at "
-            "distance d by d&sup2; (1 - k) / (2 &times; 6371 km), about 683 m at 100 km.</p>"
+            "<p><b>Refraction coefficient</b> k (default 0.13): the earth's curvature lowers a "
+            "point at distance d by d&sup2; (1 - k) / (2 &times; 6371 km), about 683 m at "
+            "100 km.</p>"
             "<p><b>Vertical exaggeration</b> (default 1.5: panorama drawings are commonly 1.3 "
             "to 2 times higher than true) and <b>Focal length</b> (layout units per radian, 0 = "
             "neighbouring rays one cell apart).</p>") + common.help_tolerances() + \

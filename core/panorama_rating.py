@@ -252,10 +252,3 @@ def _douglas_peucker(z, x, valid, progress):
         parent = s_mag[sec_of]
         pts, lo, hi, parent = pts[alive], lo[alive], hi[alive], parent[alive]
     return out
-
-
-def uniform(x):
-    """Whether positions are evenly spaced to rounding (then core.rating could rate them)."""
-    d = np.diff(np.asarray(x, dtype=np.float64))
-    return d.size == 0 or bool(np.all(np.abs(d - d[0]) <= 1e-9 * abs(d[0])))
-
