@@ -1359,10 +1359,12 @@ class PanoramaPlacement:
         mr = np.hypot(me, mn)
         maz = np.degrees(np.arctan2(me, mn)) % 360.0
         mu = view.u_of_azimuth(maz)
-        # u of the ends, on the middle's side of the seam.
-        step = view.angular_step
-        ua = mu + ((vaz[p] - maz + 180.0) % 360.0 - 180.0) / step
-        ub = mu + ((vaz[q] - maz + 180.0) % 360.0 - 180.0) / step
+        # u of the ends: each vertex's own (so that segments meeting there meet in the
+        # drawing), taken on the middle's turn of the circle (apart at the seam).
+        turn = 360.0 / view.angular_step
+        vu = view.u_of_azimuth(vaz)
+        ua = vu[p] + turn * np.round((mu - vu[p]) / turn)
+        ub = vu[q] + turn * np.round((mu - vu[q]) / turn)
         mx, my = ground_points(view.frame, view.observer.lon, view.observer.lat, maz, mr)
         mz_own = None if vz_own is None else 0.5 * (vz_own[p] + vz_own[q])
         _, mok = self._elevation(mx, my, mz_own, mode, offset)

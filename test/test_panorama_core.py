@@ -691,6 +691,14 @@ def test_placed_line_segments_are_cut_exactly_at_the_outline():
               for i in range(lines.visible.size)]
     assert sum(l for f, l in pieces if f) == pytest.approx(float((vis * seg_len).sum()))
     assert sum(l for _, l in pieces) == pytest.approx(float(seg_len.sum()))
+    # pieces are maximal: one ends where the next begins only where visibility changes (or at
+    # the seam, where the drawing jumps from one edge to the other)
+    for i in range(lines.visible.size - 1):
+        end = lines.xy[lines.offsets[i + 1] - 1]
+        start = lines.xy[lines.offsets[i + 1]]
+        if np.allclose(end, start, atol=1e-9 * place.height, rtol=0):
+            assert lines.visible[i] != lines.visible[i + 1]
+    assert lines.visible.size < 40
     # split at every ray and ring crossed: each segment within one ray interval and ring gap
     r, az = place.polar(x, y)
     assert len(np.unique(seg["interval"])) > 50
