@@ -60,13 +60,6 @@ def panorama_fields(cueing):
     return fields
 
 
-def _wgs84():
-    srs = osr.SpatialReference()
-    srs.ImportFromEPSG(4326)
-    srs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
-    return srs
-
-
 def ground_frame(layer, geotransform, shape):
     """The core's GroundFrame of a DEM layer: coordinates taken as WGS 84 ones for a
     geographic DEM; for a projected one, PROJ's transformations to WGS 84 and back."""
@@ -77,28 +70,12 @@ def ground_frame(layer, geotransform, shape):
         raise QgsProcessingException(
             "INPUT has no CRS: the panorama needs to know where the DEM lies on the Earth. "
             "Assign its CRS (Layer Properties > Source) first.")
+    wkt = crs.toWkt(QgsCoordinateReferenceSystem.WktVariant.WKT_PREFERRED_GDAL)
     source = osr.SpatialReference()
-    if source.ImportFromWkt(crs.toWkt(
-            QgsCoordinateReferenceSystem.WktVariant.WKT_PREFERRED_GDAL)) != 0:
+    if source.ImportFromWkt(wkt) != 0:
         raise QgsProcessingException(
             "INPUT's CRS ({0}) cannot be read by GDAL.".format(crs.authid() or crs.description()))
-    source.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
-    forward = osr.CoordinateTransformation(source, _wgs84())
-    backward = osr.CoordinateTransformation(_wgs84(), source)
-
-    def through(transform):
-        def apply(x, y):
-            x = np.asarray(x, dtype=np.float64)
-            shape_in = x.shape
-            points = np.column_stack((x.ravel(), np.asarray(y, dtype=np.float64).ravel()))
-            if points.shape[0] == 0:
-                return np.zeros(shape_in), np.zeros(shape_in)
-            out = np.asarray(transform.TransformPoints(points), dtype=np.float64)
-            return out[:, 0].reshape(shape_in), out[:, 1].reshape(shape_in)
-        return apply
-
-    return panorama.GroundFrame(tuple(geotransform), tuple(shape), through(forward),
-                                through(backward))
+    return panorama.ground_frame_of_crs(wkt, geotransform, shape)
 
 
 def _linestring_wkb(coordinates, offsets, wkb_type):
