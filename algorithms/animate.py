@@ -73,13 +73,13 @@ SKETCH_PARAMETERS = (
 # the default is one.  Taken from terrainsketch:panorama itself when it is installed.
 PANORAMA_PARAMETERS = (
     ("OBSERVER_HEIGHT", "Observer's eye above the ground (m)", 1.7, 0.0, None),
-    ("SNAP_RADIUS", "Move the observer to the highest cell within (m, 0 = off)", 0.0, 0.0, None),
+    ("SNAP_RADIUS", "Snap to the highest cell within (m, 0 = off)", 0.0, 0.0, None),
     ("FIELD_OF_VIEW", "Field of view (degrees)", 120.0, 0.001, 360.0),
     ("ANGULAR_STEP", "Angle between rays (degrees)", 0.05, 0.0001, 10.0),
     ("MIN_DISTANCE", "Nearest ring (m, 0 = two cells)", 0.0, 0.0, None),
-    ("MAX_DISTANCE", "Farthest ring (m, 0 = the DEM's farthest corner)", 0.0, 0.0, None),
+    ("MAX_DISTANCE", "Farthest ring (m, 0 = the DEM's far corner)", 0.0, 0.0, None),
     ("REFRACTION", "Refraction coefficient", 0.13, 0.0, 1.0),
-    ("FOCAL_LENGTH", "Focal length (layout units per radian, 0 = automatic)", 0.0, 0.0, None),
+    ("FOCAL_LENGTH", "Focal length (units per radian, 0 = automatic)", 0.0, 0.0, None),
     ("SKYLINE", "Draw the skyline", True, None, None),
 )
 # Defaults that differ between the sketch and the panorama (readable panoramas extend every
@@ -273,12 +273,14 @@ class Animate(TerrainSketchAlgorithm):
             definition.setFlags(definition.flags() | OPTIONAL | ADVANCED)
             if name == self.VERTICAL_EXAGGERATION:
                 definition.setDescription(self.tr(
-                    "Vertical exaggeration (empty: 3 for a turntable, 1.5 for a walk)"))
+                    "Vertical exaggeration (empty: 3 turntable, 1.5 walk)"))
                 definition.setDefaultValue(None)
             elif name in KIND_DEFAULTS:
-                definition.setDescription(self.tr(
-                    "{0} (empty: the sketch's default for a turntable, the panorama's for a "
-                    "walk)").format(definition.description()))
+                # The label stays the sketch's (a longer one would not fit the dialog's
+                # width); what empty means goes into the help.
+                common.with_help(definition, getattr(definition, "help", str)() + self.tr(
+                    " Empty: the sketch's default for a turntable, the panorama's for a "
+                    "walk."))
                 definition.setDefaultValue(None)
             self.addParameter(definition)
 
@@ -337,6 +339,27 @@ class Animate(TerrainSketchAlgorithm):
             self.OUTPUT_GIF: "An animated, looping, grey GIF of the frames.",
             self.OUTPUT_MP4: "An MP4 (H.264) of the frames; needs ffmpeg on PATH.",
         }
+        # The walk's panorama parameters, where terrainsketch:panorama did not give its own.
+        walk = {
+            "OBSERVER_HEIGHT": "Walk: the eye's height above the ground at each observer, in "
+                               "metres.",
+            "SNAP_RADIUS": "Walk: each observer moves to the highest cell centre within this "
+                           "many metres (DEMs put summits too low); 0 keeps it where it is.",
+            "FIELD_OF_VIEW": "Walk: the width of each panorama, in degrees.",
+            "ANGULAR_STEP": "Walk: degrees between the panorama's rays (one column each).",
+            "MIN_DISTANCE": "Walk: the nearest ring drawn, in metres (0: two cells away).",
+            "MAX_DISTANCE": "Walk: the farthest ring drawn, in metres (0: the DEM's farthest "
+                            "corner).",
+            "REFRACTION": "Walk: the refraction coefficient of the Earth's curvature "
+                          "correction (0.13, as panorama generators use).",
+            "FOCAL_LENGTH": "Walk: drawing units per radian of view (0: neighbouring rays one "
+                            "cell apart).",
+            "SKYLINE": "Walk: draw the upper outline of all rings.",
+        }
+        for name, text in walk.items():
+            definition = self.parameterDefinition(name)
+            if definition is not None and not getattr(definition, "help", str)().strip():
+                texts[name] = text
         for name, text in texts.items():
             definition = self.parameterDefinition(name)
             if definition is not None and hasattr(definition, "setHelp"):
