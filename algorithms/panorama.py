@@ -12,7 +12,6 @@ import math
 import numpy as np
 from osgeo import osr
 from qgis.core import (
-    Qgis,
     QgsCoordinateReferenceSystem,
     QgsCoordinateTransform,
     QgsFeature,
@@ -25,7 +24,6 @@ from qgis.core import (
     QgsProcessingMultiStepFeedback,
     QgsProcessingOutputNumber,
     QgsProcessingParameterBoolean,
-    QgsProcessingParameterDefinition,
     QgsProcessingParameterEnum,
     QgsProcessingParameterFeatureSink,
     QgsProcessingParameterNumber,
@@ -182,42 +180,49 @@ class Panorama(TerrainSketchAlgorithm):
 
     def initAlgorithm(self, config=None):  # noqa: N802
         common.add_dem_parameters(self, rating_input=False)
+        tr = self.tr
 
-        def number(name, label, default, minimum=None, maximum=None, help_text=None):
+        def number(name, label, default, help_text, minimum=None, maximum=None,
+                   rarely=False):
             kwargs = {"type": QgsProcessingParameterNumber.Type.Double, "defaultValue": default}
             if minimum is not None:
                 kwargs["minValue"] = minimum
             if maximum is not None:
                 kwargs["maxValue"] = maximum
-            parameter = QgsProcessingParameterNumber(name, self.tr(label), **kwargs)
-            self._help(parameter, help_text)
-            self.addParameter(parameter)
-            return parameter
+            common.add(self, QgsProcessingParameterNumber(name, tr(label), **kwargs),
+                       tr(help_text), rarely)
 
-        observer = QgsProcessingParameterPoint(self.OBSERVER, self.tr("Observer"))
-        self._help(observer, "Where you stand: a point on the DEM, in any CRS.")
-        self.addParameter(observer)
-        number(self.OBSERVER_HEIGHT, "Observer height above the ground (m)", 1.7, 0.0, None,
-               "The eye above the DEM's surface.")
+        common.add(self, QgsProcessingParameterPoint(self.OBSERVER, tr("Observer")), tr(
+            "Where you stand: a point on the DEM (click it on the map), in any CRS; it is "
+            "transformed to the DEM's."))
+        number(self.OBSERVER_HEIGHT, "Observer height above the ground (m)", 1.7,
+               "The eye above the DEM's surface at the observer, in metres.", 0.0)
         number(self.SNAP_RADIUS, "Snap radius: to the highest cell within (m, 0 = off)", 0.0,
-               0.0, None, "Moves the observer to the highest cell centre within this distance "
-               "first.")
+               "Moves the observer to the highest cell centre within this ground distance "
+               "first (DEMs put summits below their true height).", 0.0)
         number(self.AZIMUTH, "Azimuth at the centre of the view (degrees from north)", 0.0,
-               -360.0, 360.0, "Clockwise from north; a 360-degree view has its seam behind.")
-        number(self.FIELD_OF_VIEW, "Field of view (degrees)", 360.0, 0.0, 360.0,
-               "More than 0, at most 360.")
-        number(self.ANGULAR_STEP, "Angular step between rays (degrees)", 0.05, 0.0, None,
-               "Rays are this far apart; the drawing's resolution.")
-        number(self.MIN_DISTANCE, "Minimum distance (m, 0 = two cells)", 0.0, 0.0, None,
-               "The nearest ring.")
+               "The direction at the middle of the drawing, degrees clockwise from north; a "
+               "360-degree view has its seam straight behind.", -360.0, 360.0)
+        number(self.FIELD_OF_VIEW, "Field of view (degrees)", 360.0,
+               "How wide the view is, in degrees: more than 0, at most 360.", 0.0, 360.0)
+        number(self.ANGULAR_STEP, "Angular step between rays (degrees)", 0.05,
+               "Degrees between neighbouring rays: the drawing's resolution across (smaller is "
+               "finer and slower).", 0.0)
+        number(self.MIN_DISTANCE, "Minimum distance (m, 0 = two cells)", 0.0,
+               "The nearest ring, in metres from the observer; 0 starts two cells away.", 0.0,
+               rarely=True)
         number(self.MAX_DISTANCE, "Maximum distance (m, 0 = the DEM's farthest corner)", 0.0,
-               0.0, None, "The farthest ring; rings beyond the DEM are empty.")
-        number(self.REFRACTION, "Refraction coefficient k", 0.13, -1.0, 1.0,
-               "Curvature drop d^2 (1 - k) / 2R; 0.13 as most panorama generators.")
-        number(self.VERTICAL_EXAGGERATION, "Vertical exaggeration", 1.5, 0.0, None,
-               "Multiplies the elevation angles in the drawing.")
+               "The farthest ring, in metres; 0 goes to the DEM's farthest corner. Rings beyond "
+               "the DEM are empty.", 0.0)
+        number(self.REFRACTION, "Refraction coefficient k", 0.13,
+               "Earth curvature lowers a point at distance d by d^2 (1 - k) / 2R; k = 0.13 as "
+               "most panorama generators.", -1.0, 1.0, rarely=True)
+        number(self.VERTICAL_EXAGGERATION, "Vertical exaggeration", 1.5,
+               "Multiplies the elevation angles in the drawing (panoramas are often drawn 1.3 "
+               "to 2 times higher than true).", 0.0)
         number(self.FOCAL_LENGTH, "Focal length (layout units per radian, 0 = automatic)", 0.0,
-               0.0, None, "0: neighbouring rays one cell apart.")
+               "The drawing's scale, layout units per radian of azimuth; 0 puts neighbouring "
+               "rays one cell apart.", 0.0, rarely=True)
         common.add_core_cell_parameters(self)
         self.removeParameter(common.VIEW)  # a panorama looks from its observer
         for i, key in enumerate(corecells.TYPE_KEYS):
@@ -227,47 +232,41 @@ class Panorama(TerrainSketchAlgorithm):
                 PANORAMA_EXTEND[i])
             self.parameterDefinition(common.extend_right_name(key)).setDefaultValue(
                 PANORAMA_EXTEND[i])
-        self.addParameter(QgsProcessingParameterEnum(
-            self.SIMPLIFY_METHOD, self.tr("Simplify strokes with"),
-            options=[self.tr("Visvalingam (area)"), self.tr("Douglas-Peucker (distance)")],
-            defaultValue=0))
-        self.addParameter(QgsProcessingParameterNumber(
-            self.SIMPLIFY_TOLERANCE, self.tr("Stroke simplification tolerance (0 = off)"),
-            type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0))
-        self.addParameter(QgsProcessingParameterBoolean(
-            self.SKYLINE, self.tr("Draw the skyline"), defaultValue=True))
-        self.addParameter(QgsProcessingParameterEnum(
-            self.DEPTH_CUEING, self.tr("Depth cueing (adds the field 'depth')"),
-            options=[self.tr("Off"), self.tr("Lighter and thinner with distance"),
-                     self.tr("Lighter with distance"), self.tr("Thinner with distance")],
-            defaultValue=style_variants.DEPTH_LIGHTER_THINNER))
-        self.addParameter(QgsProcessingParameterFeatureSink(
-            self.OUTPUT_STROKES, self.tr("Strokes on the ground"),
-            QgsProcessing.SourceType.TypeVectorLine))
-        self.addParameter(QgsProcessingParameterFeatureSink(
-            self.OUTPUT_LAYOUT, self.tr("Panorama layout"),
-            QgsProcessing.SourceType.TypeVectorLine))
-        self._advanced(self.MIN_DISTANCE, self.REFRACTION, self.FOCAL_LENGTH,
-                       self.SIMPLIFY_METHOD, self.SIMPLIFY_TOLERANCE)
+        common.add(self, QgsProcessingParameterEnum(
+            self.SIMPLIFY_METHOD, tr("Simplify strokes with"),
+            options=[tr("Visvalingam (area)"), tr("Douglas-Peucker (distance)")],
+            defaultValue=0), tr("How the drawn strokes' vertices are thinned when a "
+                                "simplification tolerance is given."), True)
+        common.add(self, QgsProcessingParameterNumber(
+            self.SIMPLIFY_TOLERANCE, tr("Stroke simplification tolerance (0 = off)"),
+            type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0),
+            tr("In layout units (an area for Visvalingam, a distance for Douglas-Peucker); 0 "
+               "keeps every vertex."), True)
+        common.add(self, QgsProcessingParameterBoolean(
+            self.SKYLINE, tr("Draw the skyline"), defaultValue=True), tr(
+                "Adds the upper outline of all rings as strokes of type 'skyline', drawn "
+                "heavier."))
+        common.add(self, QgsProcessingParameterEnum(
+            self.DEPTH_CUEING, tr("Depth cueing (adds the field 'depth')"),
+            options=[tr("Off"), tr("Lighter and thinner with distance"),
+                     tr("Lighter with distance"), tr("Thinner with distance")],
+            defaultValue=style_variants.DEPTH_LIGHTER_THINNER), tr(
+                "Aerial perspective: far strokes lighter and/or thinner (field 'depth', 0 at "
+                "the nearest ring, 1 at the farthest)."), True)
+        common.add(self, QgsProcessingParameterFeatureSink(
+            self.OUTPUT_STROKES, tr("Strokes on the ground"),
+            QgsProcessing.SourceType.TypeVectorLine), tr(
+                "The p-strokes along their rings on the map: 3-D lines with true elevations in "
+                "the DEM's CRS."))
+        common.add(self, QgsProcessingParameterFeatureSink(
+            self.OUTPUT_LAYOUT, tr("Panorama layout"), QgsProcessing.SourceType.TypeVectorLine),
+            tr("The drawing, hidden lines removed, centred on the observer (the DEM's CRS, or "
+               "its UTM zone); it records its view."))
         for i, key in enumerate(corecells.TYPE_KEYS):
             for stat, what in STAT_NAMES:
                 self.addOutput(QgsProcessingOutputNumber(
                     "{0}_{1}".format(stat, key),
                     self.tr("{0}: {1}").format(corecells.TYPES[i], self.tr(what))))
-
-    def _help(self, parameter, text):
-        if text and hasattr(parameter, "setHelp"):
-            parameter.setHelp(self.tr(text))
-
-    def _advanced(self, *names):
-        """Rarely changed parameters: into the dialog's Advanced box."""
-        try:
-            flag = Qgis.ProcessingParameterFlag.Advanced  # QGIS >= 3.36
-        except AttributeError:
-            flag = QgsProcessingParameterDefinition.FlagAdvanced
-        for name in names:
-            definition = self.parameterDefinition(name)
-            definition.setFlags(definition.flags() | flag)
 
     # ------------------------------------------------------------------ checks
 
