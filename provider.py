@@ -9,6 +9,7 @@ from .algorithms.animate import Animate
 from .algorithms.compare_methods import CompareMethods
 from .algorithms.core_cells import CoreCells
 from .algorithms.export_layout import ExportLayout
+from .algorithms.panorama import Panorama
 from .algorithms.place_layer import PlaceLayer
 from .algorithms.profiles import Profiles
 from .algorithms.rate_cells import RateCells
@@ -61,5 +62,6 @@ class TerrainSketchProvider(QgsProcessingProvider):
         self.addAlgorithm(ToleranceGuide())
         self.addAlgorithm(CompareMethods())
         self.addAlgorithm(ExportLayout())
+        self.addAlgorithm(Panorama())
         self.addAlgorithm(PlaceLayer())
         self.addAlgorithm(Summits())

@@ -73,7 +73,7 @@ def visible_intervals(Y, valid=None, progress=None):
     seg = valid[:, :-1] & valid[:, 1:]
     Yz = np.where(valid, Y, 0.0)  # keeps NaN out of the arithmetic; absent segments are masked
     if D * M >= COMPILED_FROM_SEGMENTS and _compiled():
-        return _compiled_intervals(Yz, seg, t0, t1, progress)
+        return _compiled_intervals(Y, valid, progress)
     rows = np.arange(M)
     cap = _INITIAL_CAPACITY
     T = np.zeros((M, cap))      # envelope breakpoints, increasing, T[:, 0] = 0, T[:, n-1] = 1
@@ -155,21 +155,27 @@ def _compiled():
         return False
 
 
-def _compiled_intervals(Yz, seg, t0, t1, progress):
+def _compiled_intervals(Y, valid, progress):
     """visible_intervals by layout_numba, bit for bit the same, in chunks of intervals so that
     progress is reported (and a cancel seen) between them."""
-    from .layout_numba import intervals
+    from .layout_numba import intervals_range
 
-    M = seg.shape[1]
+    D, K = Y.shape
+    M = K - 1
+    # Transposed, each interval's profiles are contiguous in memory.
+    YT = np.ascontiguousarray(np.where(valid, Y, 0.0).T)
+    okT = np.ascontiguousarray(valid.T)
+    t0T = np.empty((M, D))  # every entry is written by the kernel
+    t1T = np.empty((M, D))
     chunks = min(M, 64)
     bounds = np.linspace(0, M, chunks + 1).round().astype(np.int64)
     for c in range(chunks):
         if progress is not None and progress(c / chunks) is False:
             raise Cancelled()
-        intervals(Yz, seg, bounds[c], bounds[c + 1], t0, t1)
+        intervals_range(YT, okT, t0T, t1T, bounds[c], bounds[c + 1])
     if progress is not None and progress(1.0) is False:
         raise Cancelled()
-    return t0, t1
+    return np.ascontiguousarray(t0T.T), np.ascontiguousarray(t1T.T)
 
 
 def visible_pieces(Y, t0, t1, d, u_start, u_end):
