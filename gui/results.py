@@ -31,7 +31,7 @@ from qgis.core import (
     QgsRectangle,
     QgsUnitTypes,
 )
-from qgis.PyQt.QtCore import QCoreApplication
+from qgis.PyQt.QtCore import QCoreApplication, QModelIndex
 from qgis.PyQt.QtGui import QColor, QFont
 
 from ..algorithms.export_layout import fitted_extent
@@ -69,7 +69,8 @@ def present(context, layout_id, output_ids, group_name, layout_name, feedback=No
     loaded = [i for i in output_ids if i and context.willLoadLayerOnCompletion(i)]
     if not loaded:
         return None
-    presentation = Presentation(group_name, layout_name, layout_id, loaded)
+    presentation = Presentation(group_name, layout_name, layout_id, loaded,
+                                panel=LayersPanelFocus(layer_tree_view()))
     for dest_id in loaded:
         details = context.layerToLoadOnCompletionDetails(dest_id)
         details.setPostProcessor(OutputPostProcessor.create(
@@ -110,7 +111,7 @@ class OutputPostProcessor(QgsProcessingLayerPostProcessorInterface):
 class Presentation:
     """The group and print layout of one run, made as its layers arrive."""
 
-    def __init__(self, group_name, layout_name, layout_id, output_ids):
+    def __init__(self, group_name, layout_name, layout_id, output_ids, panel=None):
         self.group_name = group_name
         self.layout_name = layout_name
         self.layout_id = layout_id
@@ -118,6 +119,7 @@ class Presentation:
         self.group = None
         self.layout = None
         self.layers = {}
+        self.panel = panel  # LayersPanelFocus, or None (headless, tests)
 
     def place(self, layer, dest_id, context, feedback=None):
         project = context.project() or QgsProject.instance()
@@ -143,9 +145,81 @@ class Presentation:
         moved.setItemVisibilityChecked(False)
         self.group.insertChildNode(index, moved)
         node.parent().removeChildNode(node)
+        if self.panel is not None:
+            self.panel.leave(self.group)
         if dest_id == self.layout_id:
             self.layout = add_print_layout(project, layer, self.layout_name, self.group.name())
             announce(self.layout, feedback)
+
+
+def layer_tree_view():
+    """The desktop's Layers panel (a QgsLayerTreeView), or None: headless, or a test's stub
+    interface."""
+    try:
+        from qgis.gui import QgsLayerTreeView
+        from qgis.utils import iface
+    except ImportError:
+        return None
+    method = getattr(iface, "layerTreeView", None) if iface is not None else None
+    view = method() if callable(method) else None
+    return view if isinstance(view, QgsLayerTreeView) else None
+
+
+class LayersPanelFocus:
+    """Keeps the Layers panel's current node out of a sketch's group.
+
+    QGIS makes a loaded layer the current node and inserts every layer added next at the
+    current node (into a current group, else above the current layer in its group).  Our
+    outputs are moved into the sketch's group, and the current node follows them there; left
+    so, Summits, contours, a base map -- whatever the user adds next -- would land inside the
+    sketch's group.  So the current node goes back to the one before the run (the DEM, usually)
+    or, if that is gone or inside the group, to none (new layers then go on top)."""
+
+    def __init__(self, view):
+        self.view = view
+        self.before = None  # a layer id, or a group node
+        node = view.currentNode() if view is not None else None
+        if node is not None:
+            self.before = node.layerId() if hasattr(node, "layerId") else node
+
+    def leave(self, group):
+        from qgis.PyQt import sip
+
+        view = self.view
+        if view is None or sip.isdeleted(view) or sip.isdeleted(group):
+            return
+        current = view.currentNode()
+        if current is None or not _inside(current, group):
+            return
+        root = _root_of(group)
+        before = self.before
+        if isinstance(before, str):
+            before = root.findLayer(before) if root is not None else None
+        elif before is not None and sip.isdeleted(before):
+            before = None
+        if before is not None and not _inside(before, group) and _root_of(before) is root:
+            if hasattr(before, "layerId"):
+                view.setCurrentLayer(before.layer())
+                return
+            index = view.node2index(before) if hasattr(view, "node2index") else None
+            if index is not None and index.isValid():
+                view.setCurrentIndex(index)
+                return
+        view.setCurrentIndex(QModelIndex())  # no current node
+
+
+def _inside(node, group):
+    while node is not None:
+        if node is group:
+            return True
+        node = node.parent()
+    return False
+
+
+def _root_of(node):
+    while node is not None and node.parent() is not None:
+        node = node.parent()
+    return node
 
 
 def unique_name(name, taken):

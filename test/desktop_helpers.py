@@ -55,3 +55,53 @@ class DesktopStub(QObject):
 
     def removeDockWidget(self, dock):  # noqa: N802
         self.window.removeDockWidget(dock)
+
+
+class LayersPanel:
+    """The desktop's Layers panel as far as adding layers goes: a QgsLayerTreeView of the
+    project's tree that, as QgisApp does, makes the first layer of each addition the current
+    node (QgisApp::autoSelectAddedLayer) and inserts new layers at the current node
+    (QgisApp::layerTreeInsertionPoint: into a current group, else above the current layer in
+    its group)."""
+
+    def __init__(self, project):
+        from qgis.core import QgsLayerTreeModel
+        from qgis.gui import QgsLayerTreeView
+
+        self.project = project
+        self.model = QgsLayerTreeModel(project.layerTreeRoot())
+        self.view = QgsLayerTreeView()
+        self.view.setModel(self.model)
+        bridge = project.layerTreeRegistryBridge()
+        bridge.addedLayersToLayerTree.connect(self._select_added)
+        self.view.currentLayerChanged.connect(self._update_insertion_point)
+        self._connections = [(bridge.addedLayersToLayerTree, self._select_added),
+                             (self.view.currentLayerChanged, self._update_insertion_point)]
+
+    def _select_added(self, layers):
+        if layers:
+            self.view.setCurrentLayer(layers[0])
+
+    def _update_insertion_point(self, *args):
+        from qgis.core import QgsLayerTree, QgsLayerTreeRegistryBridge
+
+        group, index = self.project.layerTreeRoot(), 0
+        node = self.view.currentNode()
+        if node is not None:
+            if QgsLayerTree.isGroup(node):
+                group, index = node, 0
+            elif node.parent() is not None:
+                group, index = node.parent(), node.parent().children().index(node)
+        self.project.layerTreeRegistryBridge().setLayerInsertionPoint(
+            QgsLayerTreeRegistryBridge.InsertionPoint(group, index))
+
+    def close(self):
+        from qgis.core import QgsLayerTreeRegistryBridge
+
+        for signal, slot in self._connections:
+            signal.disconnect(slot)
+        root = self.project.layerTreeRoot()
+        self.project.layerTreeRegistryBridge().setLayerInsertionPoint(
+            QgsLayerTreeRegistryBridge.InsertionPoint(root, 0))
+        self.view.setModel(None)
+        self.view.deleteLater()

@@ -150,3 +150,34 @@ def test_outputs_keep_their_order_wherever_qgis_puts_them(qgis_app, first):
     assert all(project.mapLayer(layer.id()) is layer for layer in layers.values())
     assert project.layoutManager().layoutByName("a layout") is not None
     clear_project()
+
+
+def test_layers_added_after_a_run_land_outside_its_group(terrain_sketch_provider, dem_layer,
+                                                         monkeypatch):
+    """QGIS makes a loaded layer the Layers panel's current node and inserts the next layers
+    there; our outputs are moved into the sketch's group, so the current node must not be left
+    inside it, or everything added next (Summits, contours, a base map) lands in the sketch's
+    group.  It goes back to what it was before the run, the DEM here."""
+    import processing
+    from qgis.core import QgsProject, QgsVectorLayer
+
+    from desktop_helpers import LayersPanel
+    from terrain_sketch.gui import results
+
+    project = QgsProject.instance()
+    panel = LayersPanel(project)
+    monkeypatch.setattr(results, "layer_tree_view", lambda: panel.view, raising=False)
+    try:
+        panel.view.setCurrentLayer(dem_layer)
+        processing.runAndLoadResults("terrainsketch:sketch", sketch_parameters(dem_layer))
+        root = project.layerTreeRoot()
+        group = root.findGroup("hills from the south")
+        assert [child.name() for child in group.children()] == ["Sketch layout",
+                                                                "Strokes on the map"]
+        assert panel.view.currentLayer() is dem_layer
+        later = QgsVectorLayer("Point?crs=EPSG:32611", "summits", "memory")
+        project.addMapLayer(later)
+        assert root.findLayer(later.id()).parent() is root
+        assert len(group.children()) == 2
+    finally:
+        panel.close()
