@@ -159,10 +159,23 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
         if problem:
             ok = False
         else:
-            ok, problem = super().checkParameterValues(parameters, context)
+            ok, problem = super().checkParameterValues(
+                self._with_band_defaults(parameters), context)
         if not ok:  # nothing will run: close what qgis_process opened, without sidecars
             input_guard.release_inputs(guard, context)
         return ok, problem
+
+    def _with_band_defaults(self, parameters):
+        """``parameters`` with each band parameter left out given its default.  QGIS 3.22's
+        band parameter refuses a missing value even when it has a default (later versions
+        take the default, as for every other parameter, and as the run itself does)."""
+        filled = dict(parameters)
+        for definition in self.parameterDefinitions():
+            if (isinstance(definition, QgsProcessingParameterBand)
+                    and _is_null(filled.get(definition.name()))
+                    and definition.defaultValue() is not None):
+                filled[definition.name()] = definition.defaultValue()
+        return filled
 
     def parameterProblem(self, parameters, context):  # noqa: N802
         """The first problem with ``parameters`` as a message, or None."""
