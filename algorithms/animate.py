@@ -72,14 +72,14 @@ SKETCH_PARAMETERS = (
 # The panorama's own (SPEC section 10): (id, label, default, minimum, maximum); a boolean when
 # the default is one.  Taken from terrainsketch:panorama itself when it is installed.
 PANORAMA_PARAMETERS = (
-    ("OBSERVER_HEIGHT", "Observer's eye above the ground (m)", 1.7, 0.0, None),
-    ("SNAP_RADIUS", "Snap to the highest cell within (m, 0 = off)", 0.0, 0.0, None),
+    ("OBSERVER_HEIGHT", "Eye above the ground (m)", 1.7, 0.0, None),
+    ("SNAP_RADIUS", "Snap radius (m, 0 = off)", 0.0, 0.0, None),
     ("FIELD_OF_VIEW", "Field of view (degrees)", 120.0, 0.001, 360.0),
     ("ANGULAR_STEP", "Angle between rays (degrees)", 0.05, 0.0001, 10.0),
     ("MIN_DISTANCE", "Nearest ring (m, 0 = two cells)", 0.0, 0.0, None),
-    ("MAX_DISTANCE", "Farthest ring (m, 0 = the DEM's far corner)", 0.0, 0.0, None),
+    ("MAX_DISTANCE", "Farthest ring (m, 0: automatic)", 0.0, 0.0, None),
     ("REFRACTION", "Refraction coefficient", 0.13, 0.0, 1.0),
-    ("FOCAL_LENGTH", "Focal length (units per radian, 0 = automatic)", 0.0, 0.0, None),
+    ("FOCAL_LENGTH", "Focal length (0 = automatic)", 0.0, 0.0, None),
     ("SKYLINE", "Draw the skyline", True, None, None),
 )
 # Defaults that differ between the sketch and the panorama (readable panoramas extend every
@@ -211,10 +211,9 @@ class Animate(TerrainSketchAlgorithm):
             options=[self.tr("Turntable (oblique sketches around the terrain)"),
                      self.tr("Walk (panoramas along a path)")], defaultValue=TURNTABLE))
         for name, label, default in (
-                (self.START, "Turntable: first azimuth (degrees, 180 = from the south)", 180.0),
+                (self.START, "Turntable: first azimuth (degrees; 180: south)", 180.0),
                 (self.END, "Turntable: last azimuth (degrees, included)", 530.0),
-                (self.STEP, "Turntable: degrees between frames (negative: turn the other "
-                            "way)", 10.0)):
+                (self.STEP, "Turntable: step, degrees (negative: other way)", 10.0)):
             self.addParameter(QgsProcessingParameterNumber(
                 name, self.tr(label), type=QgsProcessingParameterNumber.Type.Double,
                 defaultValue=default, minValue=-36000.0, maxValue=36000.0))
@@ -242,7 +241,7 @@ class Animate(TerrainSketchAlgorithm):
             type=QgsProcessingParameterNumber.Type.Integer, defaultValue=150, minValue=30,
             maxValue=2400))
         self.addParameter(QgsProcessingParameterBoolean(
-            self.FRAME_LABELS, self.tr("Frame labels (azimuth or distance along the path)"),
+            self.FRAME_LABELS, self.tr("Frame labels (azimuth or distance)"),
             defaultValue=False, optional=True))
         duration = QgsProcessingParameterNumber(
             self.FRAME_DURATION, self.tr("Frame duration (milliseconds)"),
@@ -271,9 +270,19 @@ class Animate(TerrainSketchAlgorithm):
             definition = model.parameterDefinition(name).clone()
             # Advanced: the dialog leads with the animation; the defaults make good frames.
             definition.setFlags(definition.flags() | OPTIONAL | ADVANCED)
+            # Labels that fit QGIS's default dialog width with " [optional]": the bare stroke
+            # type (its meaning is in the help), what empty or 0 means in the help.
+            for index, key in enumerate(corecells.TYPE_KEYS):
+                if name.endswith(key):
+                    definition.setDescription(definition.description().replace(
+                        self.tr(common.TYPE_LABELS[index]), corecells.TYPES[index]))
+            if name == "PROFILE_SEPARATION":
+                definition.setDescription(self.tr("Profile separation (0 = automatic)"))
+            if name == "SIMPLIFY_TOLERANCE":
+                definition.setDescription(self.tr("Simplification tolerance (0 = off)"))
             if name == self.VERTICAL_EXAGGERATION:
-                definition.setDescription(self.tr(
-                    "Vertical exaggeration (empty: 3 turntable, 1.5 walk)"))
+                common.with_help(definition, getattr(definition, "help", str)() + self.tr(
+                    " Empty: 3 for a turntable, 1.5 for a walk."))
                 definition.setDefaultValue(None)
             elif name in KIND_DEFAULTS:
                 # The label stays the sketch's (a longer one would not fit the dialog's

@@ -197,8 +197,11 @@ def add_core_cell_parameters(alg, extensions=True, draw=True):
             for name, side, default in (
                     (extend_left_name(key), tr("left"), sketch.THESIS_EXTEND_LEFT[i]),
                     (extend_right_name(key), tr("right"), sketch.THESIS_EXTEND_RIGHT[i])):
+                # The bare type in the label: the Draw and Tolerance fields above give its
+                # meaning, and the longer label would not fit QGIS's default dialog width.
                 add(alg, QgsProcessingParameterEnum(
-                    name, tr("Extend {0} to the {1}").format(label, side), options=options,
+                    name, tr("Extend {0} to the {1}").format(corecells.TYPES[i], side),
+                    options=options,
                     defaultValue=default), tr(
                     "How far strings of {0} core cells are extended along the profile to the "
                     "viewer's {1}: none; minimal, one cell (a short tick); full, up to the change "

@@ -128,7 +128,7 @@ class ExportLayout(TerrainSketchAlgorithm):
             self.tr("Optional: more layers in the layout's coordinates, drawn beneath the "
                     "sketch (the profile lines, a second sketch)."))
         common.add(self, QgsProcessingParameterMultipleLayers(
-            self.LAYERS_ABOVE, self.tr("Layers drawn above the sketch (placed layers)"),
+            self.LAYERS_ABOVE, self.tr("Layers drawn above (placed layers)"),
             QgsProcessing.SourceType.TypeMapLayer, optional=True),
             self.tr("Optional: layers drawn over the sketch with their styles and labels, e.g. "
                     "the outputs of Place layer into sketch."))
@@ -156,7 +156,7 @@ class ExportLayout(TerrainSketchAlgorithm):
             common.add(self, QgsProcessingParameterFileDestination(
                 name, self.tr(label), self.tr(filter_), optional=True), self.tr(text))
         common.add(self, QgsProcessingParameterExtent(
-            self.EXTENT, self.tr("Map extent (default: the sketch layout's)"), optional=True),
+            self.EXTENT, self.tr("Map extent (default: the layout's)"), optional=True),
             self.tr("Optional: the part of the drawing to show instead of the sketch layout's "
                     "extent, enlarged to the page's shape; Animate records each frame's."),
             is_rarely_changed=True)

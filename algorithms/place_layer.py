@@ -142,7 +142,7 @@ class PlaceLayer(TerrainSketchAlgorithm):
             [QgsProcessing.SourceType.TypeVectorAnyGeometry]),
             self.tr("Points, lines or polygons, in any CRS.")))
         self.addParameter(common.advanced(common.with_help(QgsProcessingParameterRasterLayer(
-            self.DEM, self.tr("DEM (if it has moved since the sketch was drawn)"),
+            self.DEM, self.tr("DEM (if moved since sketching)"),
             optional=True),
             self.tr("Empty: the DEM the layout records."))))
         self.addParameter(common.with_help(QgsProcessingParameterEnum(

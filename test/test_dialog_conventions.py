@@ -1,6 +1,6 @@
 """The algorithms' dialogs follow QGIS's conventions (issue 12, item 2): every parameter of every
 algorithm the provider offers has help (new algorithms are checked too), labels short enough for
-a 900 px dialog, the sketch dialog opens on what a first sketch needs and keeps the rest under
+QGIS's default dialog, the sketch dialog opens on what a first sketch needs and keeps the rest under
 Advanced."""
 import pytest
 
@@ -11,11 +11,14 @@ SKETCH_FIRST = ["INPUT", "BAND", "Z_FACTOR", "VIEW", "TOLERANCE_MODE",
                 "TOL_POS_ORTHOGONAL", "DRAW_NEG_ORTHOGONAL", "TOL_NEG_ORTHOGONAL",
                 "DRAW_NEG_PARALLEL", "TOL_NEG_PARALLEL", "VERTICAL_EXAGGERATION",
                 "PROFILE_SEPARATION"]
-# The dialog shows a label over each field; at 900 px wide its panel is 588 px, about 90
-# characters of the dialog's font (6.2 px each, measured on QGIS 3.22 under xvfb,
-# scripts/desktop_screenshots.py); a label does not wrap, so a longer one makes the whole panel
-# scroll sideways.  72 leaves room for wider fonts.
-LONGEST_LABEL = 72
+# The dialog shows a label over each field, and a label does not wrap: a longer one makes the
+# whole panel scroll sideways, pushing the drop-down arrows out of view.  A new user gets QGIS's
+# default dialog, 688 px wide in a fresh profile (QGIS 3.22 under xvfb), whose parameter panel
+# is 376 px.  Measured there, labels take 6.2 to 6.7 px a character: 52 characters (with
+# " [optional]") fit, 56 already scrolled.  The Advanced box takes 33 px more (its label starts
+# 17 px in and the box has a margin on the right), so 48 there; 52 in it scrolled by 8 px.
+LONGEST_LABEL = 52
+LONGEST_ADVANCED_LABEL = 48
 
 
 def _algorithms(provider):
@@ -37,12 +40,14 @@ def test_every_parameter_of_every_algorithm_has_help(terrain_sketch_provider):
 def test_labels_fit_the_dialog(terrain_sketch_provider):
     from qgis.core import QgsProcessingParameterDefinition
 
+    from terrain_sketch.algorithms import common_parameters as common
+
     optional = QgsProcessingParameterDefinition.Flag.FlagOptional
     too_long = []
     for alg in _algorithms(terrain_sketch_provider):
         for d in alg.parameterDefinitions():
             label = d.description() + (" [optional]" if d.flags() & optional else "")
-            if len(label) > LONGEST_LABEL:
+            if len(label) > (LONGEST_ADVANCED_LABEL if common.is_advanced(d) else LONGEST_LABEL):
                 too_long.append((alg.id(), d.name(), label))
     assert not too_long
 
