@@ -82,6 +82,8 @@ PANORAMA_PARAMETERS = (
     ("FOCAL_LENGTH", "Focal length (0 = automatic)", 0.0, 0.0, None),
     ("SKYLINE", "Draw the skyline", True, None, None),
 )
+# Digits the walk's number fields show where the panorama gives none (1 otherwise).
+WALK_DECIMALS = {"OBSERVER_HEIGHT": 2, "ANGULAR_STEP": 3, "REFRACTION": 2}
 # Defaults that differ between the sketch and the panorama (readable panoramas extend every
 # type in full, at smaller shares, with depth cueing): empty here, the kind's own when run.
 KIND_DEFAULTS = tuple(
@@ -214,16 +216,16 @@ class Animate(TerrainSketchAlgorithm):
                 (self.START, "Turntable: first azimuth (degrees; 180: south)", 180.0),
                 (self.END, "Turntable: last azimuth (degrees, included)", 530.0),
                 (self.STEP, "Turntable: step, degrees (negative: other way)", 10.0)):
-            self.addParameter(QgsProcessingParameterNumber(
+            self.addParameter(common.with_decimals(QgsProcessingParameterNumber(
                 name, self.tr(label), type=QgsProcessingParameterNumber.Type.Double,
-                defaultValue=default, minValue=-36000.0, maxValue=36000.0))
+                defaultValue=default, minValue=-36000.0, maxValue=36000.0), 1))
         self.addParameter(QgsProcessingParameterFeatureSource(
             self.PATH, self.tr("Walk: path (its first line)"),
             [QgsProcessing.SourceType.TypeVectorLine], optional=True))
-        self.addParameter(QgsProcessingParameterNumber(
+        self.addParameter(common.with_decimals(QgsProcessingParameterNumber(
             self.SPACING, self.tr("Walk: metres between observers"),
             type=QgsProcessingParameterNumber.Type.Double, defaultValue=250.0, minValue=0.0,
-            optional=True))
+            optional=True), 1))
         self._add_sketch_parameters()
         self._add_panorama_parameters()
         for name, label, default, minimum in (
@@ -235,7 +237,7 @@ class Animate(TerrainSketchAlgorithm):
                 defaultValue=default, minValue=minimum)
             if name == self.MARGIN:
                 definition.setFlags(definition.flags() | OPTIONAL)
-            self.addParameter(definition)
+            self.addParameter(common.with_decimals(definition, 1))
         self.addParameter(QgsProcessingParameterNumber(
             self.DPI, self.tr("Resolution (dots per inch)"),
             type=QgsProcessingParameterNumber.Type.Integer, defaultValue=150, minValue=30,
@@ -324,6 +326,9 @@ class Animate(TerrainSketchAlgorithm):
                 definition.setDefaultValue(WALK_FIELD_OF_VIEW)
             definition.setDescription(self.tr("Walk: {0}").format(definition.description()))
             definition.setFlags(definition.flags() | OPTIONAL | ADVANCED)
+            if "decimals" not in (definition.metadata().get("widget_wrapper") or {}):
+                # the dialog's 6 digits otherwise; the panorama's own, where it gives them
+                common.with_decimals(definition, WALK_DECIMALS.get(name, 1))
             self.addParameter(definition)
 
     def _set_help(self):

@@ -149,7 +149,8 @@ def add_dem_parameters(alg, metric=True, rating_input=True):
     add(alg, QgsProcessingParameterNumber(
         Z_FACTOR, tr("Z factor (0.3048 for elevations in feet)"),
         type=QgsProcessingParameterNumber.Type.Double, defaultValue=1.0, minValue=0.0), tr(
-        "Multiplies the elevations to bring them to metres: 1 for metres, 0.3048 for feet."))
+        "Multiplies the elevations to bring them to metres: 1 for metres, 0.3048 for feet."),
+        decimals=4)
     if rating_input:
         add(alg, QgsProcessingParameterRasterLayer(
             RATING, tr("Cell ratings from 'Rate cells'"), optional=True), tr(

@@ -140,7 +140,7 @@ class ExportLayout(TerrainSketchAlgorithm):
                  "The white margin around the drawing, in millimetres.")):
             common.add(self, QgsProcessingParameterNumber(
                 name, self.tr(label), type=QgsProcessingParameterNumber.Type.Double,
-                defaultValue=default, minValue=minimum), self.tr(text))
+                defaultValue=default, minValue=minimum), self.tr(text), decimals=1)
         common.add(self, QgsProcessingParameterNumber(
             self.DPI, self.tr("Resolution (dots per inch)"),
             type=QgsProcessingParameterNumber.Type.Integer, defaultValue=300, minValue=30,

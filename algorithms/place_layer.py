@@ -149,10 +149,10 @@ class PlaceLayer(TerrainSketchAlgorithm):
             self.ELEVATION, self.tr("Elevation"),
             options=[self.tr(label) for label in ELEVATION_LABELS], defaultValue=0),
             self.tr("Where the features lie in height.")))
-        self.addParameter(common.with_help(QgsProcessingParameterNumber(
+        self.addParameter(common.with_decimals(common.with_help(QgsProcessingParameterNumber(
             self.HEIGHT_OFFSET, self.tr("Height offset (metres; Elevation 2)"),
             type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0),
-            self.tr("Added to the DEM's elevation with Elevation 2.")))
+            self.tr("Added to the DEM's elevation with Elevation 2.")), 1))
         self.addParameter(common.with_help(QgsProcessingParameterEnum(
             self.HIDDEN, self.tr("Hidden parts"),
             options=[self.tr(label) for label in HIDDEN_LABELS], defaultValue=0),

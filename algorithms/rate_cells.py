@@ -113,7 +113,7 @@ class RateCells(TerrainSketchAlgorithm):
             self.Z_FACTOR, self.tr("Z factor (0.3048 for elevations in feet)"),
             type=QgsProcessingParameterNumber.Type.Double, defaultValue=1.0, minValue=0.0),
             self.tr("Multiplies the elevations to bring them to metres: 1 for metres, 0.3048 "
-                    "for feet."))
+                    "for feet."), decimals=4)
         common.add(self, QgsProcessingParameterRasterDestination(
             self.OUTPUT, self.tr("Ratings")), self.tr(
             "A two-band GeoTIFF of 64-bit floats on the DEM's grid: band 1 the row rating, "

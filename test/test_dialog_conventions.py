@@ -89,3 +89,16 @@ def test_the_helpers_for_new_algorithms(qgis_app):
     c = common.advanced(common.with_help(QgsProcessingParameterNumber("C", "C"), "Help."))
     assert common.is_advanced(c) and c.help() == "Help."
     assert "Help." in c.toolTip()  # what the dialog shows on hovering the field
+
+
+def test_every_decimal_number_field_says_how_many_digits_it_shows(terrain_sketch_provider):
+    """The dialog shows a decimal number with 6 digits unless told (1.000000 for a z factor of
+    1, 297.000000 for a page width): every such field of every algorithm is told."""
+    from qgis.core import QgsProcessingParameterNumber
+
+    untold = [(alg.id(), d.name()) for alg in _algorithms(terrain_sketch_provider)
+              for d in alg.parameterDefinitions()
+              if isinstance(d, QgsProcessingParameterNumber)
+              and d.dataType() == QgsProcessingParameterNumber.Type.Double
+              and "decimals" not in (d.metadata().get("widget_wrapper") or {})]
+    assert not untold
