@@ -72,16 +72,18 @@ SKETCH_PARAMETERS = (
 # The panorama's own (SPEC section 10): (id, label, default, minimum, maximum); a boolean when
 # the default is one.  Taken from terrainsketch:panorama itself when it is installed.
 PANORAMA_PARAMETERS = (
-    ("OBSERVER_HEIGHT", "Observer's eye above the ground (m)", 1.7, 0.0, None),
-    ("SNAP_RADIUS", "Snap to the highest cell within (m, 0 = off)", 0.0, 0.0, None),
+    ("OBSERVER_HEIGHT", "Eye above the ground (m)", 1.7, 0.0, None),
+    ("SNAP_RADIUS", "Snap radius (m, 0 = off)", 0.0, 0.0, None),
     ("FIELD_OF_VIEW", "Field of view (degrees)", 120.0, 0.001, 360.0),
     ("ANGULAR_STEP", "Angle between rays (degrees)", 0.05, 0.0001, 10.0),
     ("MIN_DISTANCE", "Nearest ring (m, 0 = two cells)", 0.0, 0.0, None),
-    ("MAX_DISTANCE", "Farthest ring (m, 0 = the DEM's far corner)", 0.0, 0.0, None),
+    ("MAX_DISTANCE", "Farthest ring (m, 0: automatic)", 0.0, 0.0, None),
     ("REFRACTION", "Refraction coefficient", 0.13, 0.0, 1.0),
-    ("FOCAL_LENGTH", "Focal length (units per radian, 0 = automatic)", 0.0, 0.0, None),
+    ("FOCAL_LENGTH", "Focal length (0 = automatic)", 0.0, 0.0, None),
     ("SKYLINE", "Draw the skyline", True, None, None),
 )
+# Digits the walk's number fields show where the panorama gives none (1 otherwise).
+WALK_DECIMALS = {"OBSERVER_HEIGHT": 2, "ANGULAR_STEP": 3, "REFRACTION": 2}
 # Defaults that differ between the sketch and the panorama (readable panoramas extend every
 # type in full, at smaller shares, with depth cueing): empty here, the kind's own when run.
 KIND_DEFAULTS = tuple(
@@ -211,20 +213,19 @@ class Animate(TerrainSketchAlgorithm):
             options=[self.tr("Turntable (oblique sketches around the terrain)"),
                      self.tr("Walk (panoramas along a path)")], defaultValue=TURNTABLE))
         for name, label, default in (
-                (self.START, "Turntable: first azimuth (degrees, 180 = from the south)", 180.0),
+                (self.START, "Turntable: first azimuth (degrees; 180: south)", 180.0),
                 (self.END, "Turntable: last azimuth (degrees, included)", 530.0),
-                (self.STEP, "Turntable: degrees between frames (negative: turn the other "
-                            "way)", 10.0)):
-            self.addParameter(QgsProcessingParameterNumber(
+                (self.STEP, "Turntable: step, degrees (negative: other way)", 10.0)):
+            self.addParameter(common.with_decimals(QgsProcessingParameterNumber(
                 name, self.tr(label), type=QgsProcessingParameterNumber.Type.Double,
-                defaultValue=default, minValue=-36000.0, maxValue=36000.0))
+                defaultValue=default, minValue=-36000.0, maxValue=36000.0), 1))
         self.addParameter(QgsProcessingParameterFeatureSource(
             self.PATH, self.tr("Walk: path (its first line)"),
             [QgsProcessing.SourceType.TypeVectorLine], optional=True))
-        self.addParameter(QgsProcessingParameterNumber(
+        self.addParameter(common.with_decimals(QgsProcessingParameterNumber(
             self.SPACING, self.tr("Walk: metres between observers"),
             type=QgsProcessingParameterNumber.Type.Double, defaultValue=250.0, minValue=0.0,
-            optional=True))
+            optional=True), 1))
         self._add_sketch_parameters()
         self._add_panorama_parameters()
         for name, label, default, minimum in (
@@ -236,13 +237,13 @@ class Animate(TerrainSketchAlgorithm):
                 defaultValue=default, minValue=minimum)
             if name == self.MARGIN:
                 definition.setFlags(definition.flags() | OPTIONAL)
-            self.addParameter(definition)
+            self.addParameter(common.with_decimals(definition, 1))
         self.addParameter(QgsProcessingParameterNumber(
             self.DPI, self.tr("Resolution (dots per inch)"),
             type=QgsProcessingParameterNumber.Type.Integer, defaultValue=150, minValue=30,
             maxValue=2400))
         self.addParameter(QgsProcessingParameterBoolean(
-            self.FRAME_LABELS, self.tr("Frame labels (azimuth or distance along the path)"),
+            self.FRAME_LABELS, self.tr("Frame labels (azimuth or distance)"),
             defaultValue=False, optional=True))
         duration = QgsProcessingParameterNumber(
             self.FRAME_DURATION, self.tr("Frame duration (milliseconds)"),
@@ -271,9 +272,19 @@ class Animate(TerrainSketchAlgorithm):
             definition = model.parameterDefinition(name).clone()
             # Advanced: the dialog leads with the animation; the defaults make good frames.
             definition.setFlags(definition.flags() | OPTIONAL | ADVANCED)
+            # Labels that fit QGIS's default dialog width with " [optional]": the bare stroke
+            # type (its meaning is in the help), what empty or 0 means in the help.
+            for index, key in enumerate(corecells.TYPE_KEYS):
+                if name.endswith(key):
+                    definition.setDescription(definition.description().replace(
+                        self.tr(common.TYPE_LABELS[index]), corecells.TYPES[index]))
+            if name == "PROFILE_SEPARATION":
+                definition.setDescription(self.tr("Profile separation (0 = automatic)"))
+            if name == "SIMPLIFY_TOLERANCE":
+                definition.setDescription(self.tr("Simplification tolerance (0 = off)"))
             if name == self.VERTICAL_EXAGGERATION:
-                definition.setDescription(self.tr(
-                    "Vertical exaggeration (empty: 3 turntable, 1.5 walk)"))
+                common.with_help(definition, getattr(definition, "help", str)() + self.tr(
+                    " Empty: 3 for a turntable, 1.5 for a walk."))
                 definition.setDefaultValue(None)
             elif name in KIND_DEFAULTS:
                 # The label stays the sketch's (a longer one would not fit the dialog's
@@ -315,6 +326,9 @@ class Animate(TerrainSketchAlgorithm):
                 definition.setDefaultValue(WALK_FIELD_OF_VIEW)
             definition.setDescription(self.tr("Walk: {0}").format(definition.description()))
             definition.setFlags(definition.flags() | OPTIONAL | ADVANCED)
+            if "decimals" not in (definition.metadata().get("widget_wrapper") or {}):
+                # the dialog's 6 digits otherwise; the panorama's own, where it gives them
+                common.with_decimals(definition, WALK_DECIMALS.get(name, 1))
             self.addParameter(definition)
 
     def _set_help(self):

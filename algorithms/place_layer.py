@@ -142,17 +142,17 @@ class PlaceLayer(TerrainSketchAlgorithm):
             [QgsProcessing.SourceType.TypeVectorAnyGeometry]),
             self.tr("Points, lines or polygons, in any CRS.")))
         self.addParameter(common.advanced(common.with_help(QgsProcessingParameterRasterLayer(
-            self.DEM, self.tr("DEM (if it has moved since the sketch was drawn)"),
+            self.DEM, self.tr("DEM (if moved since sketching)"),
             optional=True),
             self.tr("Empty: the DEM the layout records."))))
         self.addParameter(common.with_help(QgsProcessingParameterEnum(
             self.ELEVATION, self.tr("Elevation"),
             options=[self.tr(label) for label in ELEVATION_LABELS], defaultValue=0),
             self.tr("Where the features lie in height.")))
-        self.addParameter(common.with_help(QgsProcessingParameterNumber(
+        self.addParameter(common.with_decimals(common.with_help(QgsProcessingParameterNumber(
             self.HEIGHT_OFFSET, self.tr("Height offset (metres; Elevation 2)"),
             type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0),
-            self.tr("Added to the DEM's elevation with Elevation 2.")))
+            self.tr("Added to the DEM's elevation with Elevation 2.")), 1))
         self.addParameter(common.with_help(QgsProcessingParameterEnum(
             self.HIDDEN, self.tr("Hidden parts"),
             options=[self.tr(label) for label in HIDDEN_LABELS], defaultValue=0),
