@@ -6,7 +6,7 @@
 #                chroot (scripts/qgis340_chroot.sh; built once into /var/cache/terrain-sketch,
 #                skipped with a message where that is impossible; QGIS340=no skips it)
 #   make test-qgis340   only the QGIS 3.40 part
-#   make bench   run the rating, panorama, animation and sketch designer benchmarks
+#   make bench   run the benchmarks (rating, end to end, panorama, animation, designer, placement)
 #
 # Debian packages are installed only when one is missing (apt-get update first; sudo unless
 # root).  Test tools go into .venv, made from Debian's Python (/usr/bin/python3, the one with
@@ -31,7 +31,7 @@ help:
 	@echo "make demo   - sketch a sample DEM from the south and west headless, with PNGs (build/demo/)"
 	@echo "make test   - run the tests (QGIS 3.22 here, then 3.40 LTR in a trixie chroot)"
 	@echo "make test-qgis340 - only the QGIS 3.40 LTR part"
-	@echo "make bench  - run the rating, panorama, animation and sketch designer benchmarks"
+	@echo "make bench  - run the rating, end-to-end, panorama, animation, designer and placement benchmarks"
 	@echo "make package - the plugin zip for QGIS's Install from ZIP (in dist/)"
 	@echo "make gallery - remake the gallery's pictures (docs/gallery.md) (docs/gallery/) from the sample DEM"
 	@echo "make clean  - remove build/, dist/, .venv/ and the caches"
@@ -85,6 +85,7 @@ bench: $(BENCH_STAMP)
 	$(VENV_PYTHON) bench/bench_panorama.py $(PANORAMA_BENCH_ARGS)
 	$(VENV_PYTHON) bench/bench_animate.py
 	$(VENV_PYTHON) bench/bench_designer.py
+	$(VENV_PYTHON) bench/bench_placement.py
 
 clean:
 	rm -rf build $(DIST_DIR) $(VENV) .pytest_cache .hypothesis test/.hypothesis

@@ -12,6 +12,7 @@ Errors name the parameter, the destination path and the reason.
 """
 import os
 import re
+import shutil
 import tempfile
 import uuid
 
@@ -86,6 +87,30 @@ def folder_problem(name, path):
     os.close(handle)
     os.remove(probe)
     return None
+
+
+def free_space_problem(name, path, least_bytes, typical_bytes):
+    """Why an output of at least ``least_bytes`` (``typical_bytes`` as a rule) cannot fit the
+    disk of ``path``, or None.  Only a hopeless case is refused up front: below that, a disk
+    that fills is reported when the write fails, and nothing is left on it."""
+    existing = _existing_ancestor(os.path.dirname(os.path.abspath(path)))
+    try:
+        free = shutil.disk_usage(existing).free
+    except OSError:
+        return None
+    if least_bytes <= free:
+        return None
+    return tr("{0}: cannot write '{1}': it needs at least {2} and about {3} as a rule, and "
+              "'{4}' has {5} free. Clip the DEM or write to a larger disk.").format(
+                  name, path, _size_text(least_bytes), _size_text(typical_bytes), existing,
+                  _size_text(free))
+
+
+def _size_text(n_bytes):
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
+        if n_bytes >= size:
+            return "{0:.1f} {1}".format(n_bytes / size, unit)
+    return "{0:.0f} KB".format(n_bytes / 1e3)
 
 
 def output_folder_problem(name, folder):

@@ -159,6 +159,12 @@ class RateCells(TerrainSketchAlgorithm):
         kernel = rating_input.rating_kernel(feedback)
         threads = rating_input.rating_threads(kernel, feedback)
 
+        cells = info.width * info.height
+        problem = outputs.free_space_problem(self.OUTPUT, destination,
+                                             cells * LEAST_BYTES_PER_CELL,
+                                             cells * TYPICAL_BYTES_PER_CELL)
+        if problem:
+            raise QgsProcessingException(problem)
         driver, temporary = self._create_target(destination)
         writer = None
         self._timing = {"read": 0.0, "rate": 0.0}
@@ -396,6 +402,12 @@ class _StripWriter:
         if self._error is not None:
             error, self._error = self._error, Cancelled()
             raise error
+
+
+# Two Float64 bands are 16 bytes a cell before compression; written, the ratings of real DEMs
+# take about 4 (docs/encoding.md), and even a DEM mostly of nodata more than half a byte.
+TYPICAL_BYTES_PER_CELL = 4.0
+LEAST_BYTES_PER_CELL = 0.5
 
 
 def _compression(driver):

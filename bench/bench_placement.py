@@ -38,7 +38,8 @@ def _import_checkout():
 
 def main():
     if not (SHARED / "N44W072.hgt").is_file():
-        raise SystemExit(f"needs {SHARED / 'N44W072.hgt'}")
+        print(f"bench_placement: skipped, it needs {SHARED / 'N44W072.hgt'}")
+        return
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     sys.path.insert(0, str(REPO / "test"))
     _import_checkout()

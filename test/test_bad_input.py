@@ -216,22 +216,25 @@ def huge_vrt(d):
     return {"INPUT": str(d / "huge.vrt")}
 
 
-# ratecells reads and writes in strips (bounded memory, issue 5): what stops it is the file.
-@case("a DEM too large for a GeoTIFF of ratings", algorithms=("ratecells",),
-      error=r"OUTPUT: could not write '.*ratings\.tif': .*too large")
+# ratecells reads and writes in strips (bounded memory, issue 5), so what stops it is the
+# disk: 2,000,000 cells a side need at least 2 TB of ratings (half a byte a cell), more than
+# any disk here has free; refused before anything is written.
+@case("a DEM whose ratings cannot fit the disk", algorithms=("ratecells",),
+      error=r"OUTPUT: cannot write '.*ratings\.tif': it needs at least 2\.0 TB and about "
+      r"16\.0 TB as a rule, and '.*' has .* free\. Clip the DEM or write to a larger disk\.")
 def _(d):
-    return huge_vrt(d)
+    ds = gdal.GetDriverByName("VRT").Create(str(d / "huge.vrt"), 2000000, 2000000, 1,
+                                            gdal.GDT_Float32)
+    ds.SetGeoTransform((0, 1, 0, 0, 0, -1))
+    ds = None
+    return {"INPUT": str(d / "huge.vrt")}
 
 
 @case("a DEM too large for the memory", algorithms=("sketch",),
       error=r"INPUT has 300000 x 300000 cells, which need about \d+\.\d GB of memory; this "
       r"machine has .* Clip the DEM")
 def _(d):
-    ds = gdal.GetDriverByName("VRT").Create(str(d / "huge.vrt"), 300000, 300000, 1,
-                                            gdal.GDT_Float32)
-    ds.SetGeoTransform((0, 1, 0, 0, 0, -1))
-    ds = None
-    return {"INPUT": str(d / "huge.vrt")}
+    return huge_vrt(d)
 
 
 @case("vector layer", error=r"INPUT: '.*points\.gpkg' holds vector data .* not a raster")
