@@ -33,6 +33,7 @@ from qgis.core import (
 
 from ..core import corecells, panorama, view_record
 from ..core.errors import Cancelled
+from ..gui import results
 from . import common_parameters as common
 from . import dem_reading, rating_input, style_variants, styles, view_record_store
 from .base import TerrainSketchAlgorithm
@@ -116,6 +117,7 @@ class Panorama(TerrainSketchAlgorithm):
     def __init__(self):
         super().__init__()
         self._dest_ids = []
+        self._desktop_names = ("", "")
         self._renderer_for = style_variants.panorama_renderer_for(style_variants.DEPTH_OFF)
         self.view_record = None  # of the last run, for callers in this process
         self.stage_times = {}
@@ -318,6 +320,8 @@ class Panorama(TerrainSketchAlgorithm):
             panorama.check_params(params)
         except panorama.PanoramaError as error:
             raise QgsProcessingException(str(error)) from None
+        self._desktop_names = results.panorama_names(layer.name(), params.azimuth,
+                                                     params.field_of_view)
         cueing = self.parameterAsEnum(parameters, self.DEPTH_CUEING, context)
         self._renderer_for = style_variants.panorama_renderer_for(cueing)
 
@@ -434,6 +438,10 @@ class Panorama(TerrainSketchAlgorithm):
 
     def postProcessAlgorithm(self, context, feedback):  # noqa: N802
         styles.style_outputs(self._dest_ids, context, feedback, self._renderer_for)
+        # In the desktop: one layer group and a print layout (nothing happens headless).
+        strokes_id, layout_id = self._dest_ids
+        results.present(context, layout_id, [layout_id, strokes_id], *self._desktop_names,
+                        feedback=feedback)
         return {}
 
     def _report(self, result, params, layout_crs, feedback):

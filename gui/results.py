@@ -60,6 +60,14 @@ def sketch_names(dem_name, view_name):
     return seen, tr("Sketch of {0}").format(seen)
 
 
+def panorama_names(dem_name, azimuth, field_of_view):
+    """(group name, layout name) of a panorama of ``dem_name`` looking towards ``azimuth``
+    (degrees) over ``field_of_view`` degrees."""
+    seen = (tr("{0}, all round").format(dem_name) if field_of_view >= 360 else
+            tr("{0}, towards {1:g} degrees").format(dem_name, azimuth))
+    return seen, tr("Panorama of {0}").format(seen)
+
+
 def present(context, layout_id, output_ids, group_name, layout_name, feedback=None):
     """Register the desktop presentation of one run's outputs.
 

@@ -181,3 +181,28 @@ def test_layers_added_after_a_run_land_outside_its_group(terrain_sketch_provider
         assert len(group.children()) == 2
     finally:
         panel.close()
+
+
+def test_a_panorama_gets_its_group_and_print_layout(terrain_sketch_provider, dem_layer):
+    """The panorama is presented as the sketch is: its two outputs in one group, layout on top,
+    and a print layout of the panorama's drawing."""
+    import processing
+    from qgis.core import QgsLayoutItemMap, QgsProject
+
+    project = QgsProject.instance()
+    centre = dem_layer.extent().center()
+    processing.runAndLoadResults("terrainsketch:panorama", {
+        "INPUT": dem_layer, "BAND": 1, "OBSERVER": f"{centre.x()},{centre.y()} [EPSG:32611]",
+        "ANGULAR_STEP": 2.0, "OUTPUT_STROKES": "TEMPORARY_OUTPUT",
+        "OUTPUT_LAYOUT": "TEMPORARY_OUTPUT"})
+    root = project.layerTreeRoot()
+    group = root.findGroup("hills, all round")
+    assert group is not None, [c.name() for c in root.children()]
+    assert [child.name() for child in group.children()] == ["Panorama layout",
+                                                            "Strokes on the ground"]
+    layout = project.layoutManager().layoutByName("Panorama of hills, all round")
+    assert layout is not None
+    maps = [item for item in layout.items() if isinstance(item, QgsLayoutItemMap)]
+    drawing = project.mapLayer(group.children()[0].layerId())
+    assert [layer.id() for layer in maps[0].layers()] == [drawing.id()]
+    assert maps[0].extent().contains(drawing.extent())
