@@ -94,7 +94,8 @@ class CompareMethods(TerrainSketchAlgorithm):
             "the tolerances that select as many core cells as the effective area did. The "
             "stroke types, tolerances and extension rules are those of <i>Sketch terrain</i>."
             "</p>")
-            + common.help_tolerance_values() + common.help_draw() + common.help_extensions() + common.help_layout()
+            + common.help_tolerance_values() + common.help_draw() + common.help_extensions()
+            + common.help_layout()
             + self.tr(
             "<p><b>Comparison report</b>: an HTML page with the two tables, for the results "
             "viewer. <b>Comparison table</b>: the same numbers as a table without geometry, "

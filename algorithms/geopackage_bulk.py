@@ -7,9 +7,9 @@ empty, and appends the rows here: geometry blobs built in NumPy for all features
 (GeoPackage binary: a header with the envelope, then ISO WKB), one ``executemany`` for the rows,
 the spatial index filled from the same envelopes (its per-row triggers, which call SpatiaLite
 style functions only GDAL provides, and OGR's feature-count triggers are dropped for the insert
-and made again), and the extent and feature count OGR keeps set to what they would be.  Reading the file back through OGR or
-QGIS gives the same features, fields and geometries as writing them one by one through the sink
-(test_sketch_alg checks it).
+and made again), and the extent and feature count OGR keeps set to what they would be.  Reading
+the file back through OGR or QGIS gives the same features, fields and geometries as writing them
+one by one through the sink (test_sketch_alg checks it).
 
 Pure Python (sqlite3) and NumPy; no QGIS import.
 """

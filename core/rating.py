@@ -146,7 +146,8 @@ def _threads(threads):
 
 def _prepare(z, valid, spacing, metric, z_factor):
     if metric not in METRICS:
-        raise ValueError(f"unknown metric {metric!r}; use 0 (area), 1 (distance) or 2 (Douglas-Peucker)")
+        raise ValueError(f"unknown metric {metric!r}; use 0 (area), 1 (distance) or 2 "
+                         "(Douglas-Peucker)")
     z = np.asarray(z, dtype=np.float64)
     if z.ndim != 2:
         raise ValueError(f"expected a 2-D array, got {z.ndim} dimensions")

@@ -191,7 +191,6 @@ def after_run():
     buttons = [b.text() for b in iface.messageBar().findChildren(QPushButton)]
     check("message_bar_buttons", buttons)
     keep["dialog"].close()
-    root_layer = root.findLayer(keep["layer"].id())
     iface.layerTreeView().setCurrentLayer(keep["layer"])
     later(1200, lambda: (save(iface.mainWindow(), "after_run"), later(300, open_layout)))
 

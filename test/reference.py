@@ -3,9 +3,9 @@
 Written straight from the SPEC text, independently of core/rating.py, so the two can be compared
 cell by cell.  Plain Python loops and lists, one profile at a time; slow, but easy to check by eye.
 
-    rate_profile(z, metric, spacing, z_factor)        one profile (list of floats, None/NaN = nodata)
-    rate_profiles_reference(z2d, valid, ...)          each row of a 2-D array (rate_profiles' API)
-    rate_dem_reference(dem, valid, ...)               (row_rating, col_rating)
+    rate_profile(z, metric, spacing, z_factor)   one profile (floats, None/NaN = nodata)
+    rate_profiles_reference(z2d, valid, ...)     each row of a 2-D array (rate_profiles' API)
+    rate_dem_reference(dem, valid, ...)          (row_rating, col_rating)
 
 SPEC section 1, as read here:
 
@@ -158,7 +158,8 @@ def _rate_run(z, metric, spacing, z_factor):
 
 
 def rate_profile(z, metric=AREA, spacing=1.0, z_factor=1.0, valid=None):
-    """Ratings of one profile: a list of floats, NaN where ``z`` is None/NaN (or ``valid`` False)."""
+    """Ratings of one profile: a list of floats, NaN where ``z`` is None/NaN (or ``valid``
+    False)."""
     z = list(z)
     n = len(z)
     ok = [not _is_nodata(v) for v in z]

@@ -560,7 +560,7 @@ def test_walk_frames_one_per_observer_in_order(animate, dem, tmp_path, stub_pano
     sizes = {grey(folder / f["file"]).shape for f in frames}
     assert len(sizes) == 1
     for f in frames:
-        (xmin, ymin, xmax, ymax), (px, py) = f["extent"], f["pivot"]
+        (xmin, ymin, xmax, _), (px, py) = f["extent"], f["pivot"]
         assert (px, py) == pytest.approx(f["observer"])
         assert (xmin + xmax) / 2 == pytest.approx(px)
         assert (py - ymin) == pytest.approx(frames[0]["pivot"][1] - frames[0]["extent"][1])

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from terrain_sketch.core import azimuth, corecells, depth, layout, rating, sketch, views
+from terrain_sketch.core import azimuth, corecells, depth, rating, sketch, views
 
 CARDINAL = ((180.0, views.SOUTH), (270.0, views.WEST), (0.0, views.NORTH), (90.0, views.EAST))
 

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("pytest_qgis", reason="only pytest-qgis ends QGIS (exitQgis) before Python exits")
+pytest.importorskip("pytest_qgis",
+                    reason="only pytest-qgis ends QGIS (exitQgis) before Python exits")
 
 TEST_DIR = Path(__file__).resolve().parent
 

@@ -127,7 +127,7 @@ def test_outputs_keep_their_order_wherever_qgis_puts_them(qgis_app, first):
     """QGIS inserts a loaded layer at the layer tree's current node, which after the first
     output is in our group: the second must still land in its place, and no layer may leave
     the project on the way (a layer whose last tree node goes is removed)."""
-    from qgis.core import QgsProcessingContext, QgsProject, QgsVectorLayer
+    from qgis.core import QgsProcessingContext, QgsVectorLayer
     from qgis.PyQt.QtCore import QCoreApplication
 
     from terrain_sketch.gui import results

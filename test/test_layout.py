@@ -313,7 +313,7 @@ def check_invariant(Y, valid=None, samples_per_profile=400, seed=0):
     tol = 1e-9 * max(span, float(np.abs(Y[valid]).max()))
     margin = 1e-6 * span
 
-    owners, us, ys, left, right, piece_of = [], [], [], [], [], []
+    owners, us, ys, left, right = [], [], [], [], []
     starts_by_profile = []
     for d in range(D):
         pieces = all_pieces(Y, t0, t1, d)

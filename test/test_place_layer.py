@@ -59,7 +59,8 @@ class Log:
 
 
 def place_params(sketch, layer, out, **extra):
-    params = {"SKETCH": sketch if hasattr(sketch, "source") else str(sketch), "INPUT": layer, "DEM": None, "ELEVATION": 0,
+    params = {"SKETCH": sketch if hasattr(sketch, "source") else str(sketch), "INPUT": layer,
+              "DEM": None, "ELEVATION": 0,
               "HEIGHT_OFFSET": 0.0, "HIDDEN": 1, "LABEL_FIELD": None, "OUTPUT": str(out)}
     params.update(extra)
     return params
@@ -264,7 +265,8 @@ def test_a_geographic_dem_and_layers_in_other_crss(run, shared_data, tmp_path):
     lon = gt[0] + rng.uniform(1, 59, 40) * gt[1]
     lat = gt[3] + rng.uniform(1, 49, 40) * gt[5]
     wgs = memory_layer("Point", "EPSG:4326", [
-        ("POINT ({0:.17g} {1:.17g})".format(a, b), "s", i) for i, (a, b) in enumerate(zip(lon, lat))])
+        ("POINT ({0:.17g} {1:.17g})".format(a, b), "s", i)
+        for i, (a, b) in enumerate(zip(lon, lat))])
     run("placelayer", place_params(layout, wgs, tmp_path / "wgs.gpkg"))
     from qgis.core import (QgsCoordinateReferenceSystem, QgsCoordinateTransform, QgsPointXY,
                            QgsProject)
@@ -455,8 +457,7 @@ def test_a_cancelled_placement_writes_nothing(run, dem, tmp_path):
 def test_summits_placed_and_labelled_hidden_ones_without_labels(run, dem, tmp_path):
     """Summits found on the DEM, placed from the south with HIDDEN kept: the style labels
     the visible ones only, and in the rendered picture the hidden ones have no label."""
-    from qgis.core import (QgsMapRendererSequentialJob, QgsMapSettings, QgsRectangle,
-                           QgsVectorLayer)
+    from qgis.core import (QgsMapRendererSequentialJob, QgsMapSettings, QgsVectorLayer)
     from qgis.PyQt.QtCore import QSize
     from qgis.PyQt.QtGui import QColor
 
@@ -520,7 +521,7 @@ def test_summits_placed_and_labelled_hidden_ones_without_labels(run, dem, tmp_pa
 
 
 def test_exportlayout_draws_placed_layers_above(run, dem, tmp_path):
-    from qgis.PyQt.QtGui import QColor, QImage
+    from qgis.PyQt.QtGui import QImage
 
     path, _ = dem
     layout = tmp_path / "layout.gpkg"

@@ -170,7 +170,7 @@ def test_existing_output_is_replaced(run_alg, write_dem, tmp_path):
     check_output(out, dem, 0, 1.0, 30.0, 30.0)
 
 
-# ------------------------------------------------------------------------------ spacing passed to the core
+# ------------------------------------------------------------------ spacing passed to the core
 
 
 @pytest.fixture()
@@ -373,7 +373,7 @@ def test_missing_input_is_refused(run_alg, tmp_path):
     assert not (tmp_path / "r.tif").exists()
 
 
-# ------------------------------------------------------------------------------ strips (bounded memory)
+# ------------------------------------------------------------------ strips (bounded memory)
 
 
 @pytest.fixture()
@@ -438,7 +438,7 @@ def test_strips_rate_exactly_as_the_whole_dem(run_alg, write_dem, tmp_path, monk
         copy = gdal.Translate(str(tmp_path / "copy.tif"), str(out), creationOptions=[
             "COMPRESS=DEFLATE", "PREDICTOR=3", "TILED=YES", "INTERLEAVE=BAND",
             "BLOCKXSIZE={0}".format(block[0]), "BLOCKYSIZE={0}".format(block[1])])
-        copy = None
+        del copy  # closed: written out
         assert os.path.getsize(out) <= os.path.getsize(tmp_path / "copy.tif") + 1024
 
 

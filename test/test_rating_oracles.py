@@ -2,8 +2,9 @@
 
 SPEC section 1: filtering a profile at tolerance t keeps the end points and every cell with
 |rating| > t, and that must equal
-  * Visvalingam (area metric): the kept set of simplification.cutil.simplify_coords_vw_idx(coords, t)
-    (PyPI simplification, pinned 0.7.12 here) on profiles without ties;
+  * Visvalingam (area metric): the kept set of
+    simplification.cutil.simplify_coords_vw_idx(coords, t) (PyPI simplification, pinned 0.7.12
+    here) on profiles without ties;
   * Douglas-Peucker: rdp.rdp(coords, epsilon=t, algo="iter", return_mask=True) (PyPI rdp 0.8);
 with coords = (i * spacing, z * z_factor).  Tolerances are taken strictly between consecutive
 distinct |rating| values, so no rating sits on a threshold (where rounding in the oracle's own

@@ -133,7 +133,8 @@ def test_tie_distance_exact_not_by_rounding(rate):
     # elim i1 -> +0.15238.  i2: A(0,2,3) = 0.5*((0-3)*3 - (0-3)*2) = -1.5, dx 3, dz -3:
     #   d = 3 s f / sqrt(9 s^2 + 9 f^2) = s f / sqrt(s^2 + f^2), and i3 is still
     #   2 s f / sqrt(4 s^2 + 4 f^2) = s f / sqrt(s^2 + f^2): an exact tie (the float64 values of
-    #   the two expressions differ in the last bit).  Lowest index first: elim i2 -> -s f/sqrt(s^2+f^2).
+    #   the two expressions differ in the last bit).  Lowest index first:
+    #   elim i2 -> -s f/sqrt(s^2+f^2).
     # i3: A(0,3,4) = 0.5*((0-3)*4 - (2-3)*3) = -4.5, dx 4, dz -1: d = 9 s f / sqrt(16 s^2 + f^2).
     s, f = 30.0, 0.3048
     expected = [0, s * f / math.sqrt(4 * s * s + 9 * f * f), -s * f / math.sqrt(s * s + f * f),

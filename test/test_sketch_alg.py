@@ -427,7 +427,7 @@ class Run:
         (exactly the formula at cell centres), on or above all nearer profiles, within its
         stroke's range; every point of a stroke clearly above the nearer profiles is drawn.
         (Envelopes are computed once per profile for all its points.)"""
-        Y, n_prof = self.Y, self.Y.shape[0]
+        Y = self.Y
         by_stroke = {}
         for s in self.strokes:
             by_stroke[(s["stroke_type"], s["profile"], s["first_cell"], s["last_cell"])] = s
