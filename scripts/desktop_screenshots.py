@@ -131,7 +131,8 @@ def shoot_dialog():
     scrolls = area is not None and area.horizontalScrollBar().isVisible()
     check("dialog_scrolls_sideways_at_900px", scrolls)
     if area is not None:
-        check("dialog_panel_width", [area.viewport().width(), area.widget().minimumSizeHint().width()])
+        check("dialog_panel_width", [area.viewport().width(),
+                                     area.widget().minimumSizeHint().width()])
     save(dialog, "sketch_dialog")
     # The Advanced box opened, scrolled to it.  (Python sees QGIS's QgsCollapsibleGroupBox
     # there as a plain QGroupBox: cast it.)
