@@ -14,10 +14,7 @@ from osgeo import osr
 from qgis.core import (
     QgsCoordinateReferenceSystem,
     QgsCoordinateTransform,
-    QgsFeature,
-    QgsFeatureSink,
     QgsField,
-    QgsGeometry,
     QgsPointXY,
     QgsProcessing,
     QgsProcessingException,
@@ -35,7 +32,8 @@ from ..core import corecells, panorama, view_record
 from ..core.errors import Cancelled
 from ..gui import results
 from . import common_parameters as common
-from . import dem_reading, rating_input, style_variants, styles, view_record_store
+from . import (dem_reading, line_outputs, rating_input, style_variants, styles,
+               view_record_store)
 from .base import TerrainSketchAlgorithm
 from .compat import FIELD_DOUBLE
 from .sketch import STAT_NAMES, stroke_fields
@@ -48,7 +46,6 @@ PANORAMA_SHARES = panorama.PANORAMA_SHARES
 PANORAMA_EXTEND = panorama.PANORAMA_EXTEND
 DEPTH_FIELD = style_variants.DEPTH_FIELD
 DISTANCE_FIELD = "distance"
-_WKB_LINESTRING, _WKB_LINESTRING_Z = 2, 1002
 
 
 def panorama_fields(cueing):
@@ -75,20 +72,6 @@ def ground_frame(layer, geotransform, shape):
         raise QgsProcessingException(
             "INPUT's CRS ({0}) cannot be read by GDAL.".format(crs.authid() or crs.description()))
     return panorama.ground_frame_of_crs(wkt, geotransform, shape)
-
-
-def _linestring_wkb(coordinates, offsets, wkb_type):
-    """One WKB LineString per range coordinates[offsets[i]:offsets[i + 1]] (little endian)."""
-    count = np.diff(offsets).astype("<u4")
-    head = np.zeros(count.size, dtype=[("order", "u1"), ("type", "<u4"), ("n", "<u4")])
-    head["order"] = 1
-    head["type"] = wkb_type
-    head["n"] = count
-    heads = head.tobytes()
-    body = np.ascontiguousarray(coordinates, dtype="<f8").tobytes()
-    size = coordinates.shape[1] * 8
-    return [heads[9 * i:9 * i + 9] + body[size * a:size * b]
-            for i, (a, b) in enumerate(zip(offsets[:-1].tolist(), offsets[1:].tolist()))]
 
 
 class Panorama(TerrainSketchAlgorithm):
@@ -388,8 +371,8 @@ class Panorama(TerrainSketchAlgorithm):
 
     def _write(self, parameters, context, feedback, fields, table, dem_crs, layout_crs, cueing,
                record):
-        """Both outputs, every feature with its WKB built in NumPy, the layout with its view
-        record; (wall, cpu) seconds."""
+        """Both outputs, written as arrays (line_outputs), the layout with its view record;
+        (wall, cpu) seconds."""
         import time
         wall, cpu = time.perf_counter(), time.process_time()
         sink, strokes_id = self.parameterAsSink(
@@ -412,26 +395,11 @@ class Panorama(TerrainSketchAlgorithm):
                    table.distance.tolist()]
         if cueing != style_variants.DEPTH_OFF:
             columns.append(table.depth.tolist())
-        attributes = [list(row) for row in zip(*columns)]
-        total = len(table) + table.part_stroke.size
-        done = 0
-        fast = QgsFeatureSink.Flag.FastInsert
-        feature = QgsFeature(fields)  # one, refilled: the sinks copy what they are given
-        for target, wkbs, owners in (
-                (sink, _linestring_wkb(table.xyz, table.offsets, _WKB_LINESTRING_Z),
-                 range(len(table))),
-                (layout_sink, _linestring_wkb(table.layout, table.part_offsets, _WKB_LINESTRING),
-                 table.part_stroke.tolist())):
-            for wkb, owner in zip(wkbs, owners):
-                feature.setAttributes(attributes[owner])
-                geometry = QgsGeometry()
-                geometry.fromWkb(wkb)
-                feature.setGeometry(geometry)
-                target.addFeature(feature, fast)
-                done += 1
-                if done % 5000 == 0:
-                    feedback.setProgress(100.0 * done / total)
-                    self.check_cancelled(feedback)
+        rows = list(zip(*columns))
+        line_outputs.write_all(
+            [(sink, self.OUTPUT_STROKES, rows, table.xyz, table.offsets),
+             (layout_sink, self.OUTPUT_LAYOUT, [rows[j] for j in table.part_stroke.tolist()],
+              table.layout, table.part_offsets)], fields, feedback)
         self.check_cancelled(feedback)
         self._dest_ids = [strokes_id, layout_id]
         return time.perf_counter() - wall, time.process_time() - cpu

@@ -7,16 +7,10 @@ everything is computed, so a cancelled run leaves no output behind.
 """
 import math
 import operator
-import sqlite3
-from concurrent.futures import ThreadPoolExecutor
 
-import numpy as np
 from qgis.core import (
-    QgsFeature,
-    QgsFeatureSink,
     QgsField,
     QgsFields,
-    QgsGeometry,
     QgsProcessing,
     QgsProcessingException,
     QgsProcessingMultiStepFeedback,
@@ -27,20 +21,16 @@ from qgis.core import (
     QgsProcessingParameterNumber,
     QgsWkbTypes,
 )
-from qgis.PyQt import sip
 
 from ..core import corecells, rating, sketch, views
 from ..core.errors import Cancelled
 from ..gui import results
-from . import (any_direction, dem_reading, geopackage_bulk, input_guard, outputs, rating_input,
+from . import (any_direction, dem_reading, input_guard, line_outputs, rating_input,
                sketch_parameters, style_variants, styles, view_record_store)
 from . import common_parameters as common
 from .base import TerrainSketchAlgorithm
 from .compat import FIELD_DOUBLE, FIELD_INT, FIELD_STRING
 from .common_parameters import TYPE_LABELS  # noqa: F401  (kept importable from here)
-
-# Features handed to a (non-GeoPackage) sink at a time: progress and cancel between batches.
-FEATURE_BATCH = 5000
 
 STAT_NAMES = (("TOLERANCE", "tolerance used"), ("N_CORE", "core cells"),
               ("CORE_SHARE", "core cells, % of valid cells"), ("N_STROKES", "p-strokes"),
@@ -301,33 +291,11 @@ class Sketch(TerrainSketchAlgorithm):
             if stroke.stroke_type == sketch.HORIZON:
                 rows[j] = rows[j][:6] + (None,) + rows[j][7:]  # no rating (NULL)
         parts = [(j, part) for j, s in enumerate(strokes) for part in s.layout_parts]
-        jobs = [(sink, self.OUTPUT_STROKES, rows, [s.map_xyz for s in strokes], 3),
+        jobs = [(sink, self.OUTPUT_STROKES, rows,
+                 *line_outputs.line_arrays([s.map_xyz for s in strokes], 3)),
                 (layout_sink, self.OUTPUT_LAYOUT, [rows[j] for j, _ in parts],
-                 [part for _, part in parts], 2)]
-        done = [0.0, 0.0]
-
-        def progress_of(k, report):
-            def progress(fraction):
-                done[k] = fraction
-                if report:
-                    feedback.setProgress(50.0 * (done[0] + done[1]))
-                return not feedback.isCanceled()
-            return progress
-
-        if all(_staged_geopackage(target) for target, *_ in jobs):
-            # Two SQLite files, written at once: sqlite3 releases the GIL while it inserts
-            # (filling the spatial index is most of the time).  The thread touches no QGIS
-            # object; only this thread reports progress.
-            with ThreadPoolExecutor(1, thread_name_prefix="terrain-sketch-gpkg") as pool:
-                strokes_written = pool.submit(_write_lines, *jobs[0], fields,
-                                              progress_of(0, False))
-                try:
-                    _write_lines(*jobs[1], fields, progress_of(1, True))
-                finally:
-                    strokes_written.result()
-        else:
-            for k, job in enumerate(jobs):
-                _write_lines(*job, fields, progress_of(k, True))
+                 *line_outputs.line_arrays([part for _, part in parts], 2))]
+        line_outputs.write_all(jobs, fields, feedback)
         self.check_cancelled(feedback)
 
     def postProcessAlgorithm(self, context, feedback):  # noqa: N802
@@ -393,95 +361,3 @@ class Sketch(TerrainSketchAlgorithm):
             feedback.pushWarning(self.tr(
                 "The sketch has no strokes (at most the horizon): the outputs are valid but "
                 "empty of strokes."))
-
-
-def _line_arrays(lines, dims):
-    """All vertices of ``lines`` (arrays of shape (n, >= dims)) and the offsets of each line."""
-    counts = np.fromiter((len(line) for line in lines), dtype=np.int64, count=len(lines))
-    offsets = np.concatenate(([0], np.cumsum(counts)))
-    coords = (np.concatenate([np.asarray(line, dtype=np.float64)[:, :dims] for line in lines])
-              if lines else np.zeros((0, dims)))
-    return coords, offsets
-
-
-def _staged_geopackage(target):
-    return target.staged_geopackage() if hasattr(target, "staged_geopackage") else None
-
-
-def _write_lines(target, name, rows, lines, dims, fields, progress):
-    """Append one feature per line to ``target`` (a staged sink of outputs.py), attributes
-    ``rows`` in the order of ``fields``.  Raises errors.Cancelled when progress says so."""
-    if not rows:
-        return
-    coords, offsets = _line_arrays(lines, dims)
-    path = _staged_geopackage(target)
-    if path is not None:
-        target.close()  # the sink made the table; it is appended to in bulk
-        try:
-            blobs, envelopes = geopackage_bulk.line_blobs(coords, offsets,
-                                                          geopackage_bulk.srs_id(path))
-            if not geopackage_bulk.append_lines(path, fields.names(), rows, blobs, envelopes,
-                                                progress):
-                raise Cancelled()
-            return
-        except geopackage_bulk.BulkUnavailable as why:
-            target = _ReopenedGeoPackage(path, target, str(why))
-        except sqlite3.Error as error:
-            raise outputs.write_failure(name, target.destination, str(error),
-                                        target.temporary) from None
-    blobs, _ = geopackage_bulk.line_blobs(coords, offsets)
-    batch = []
-    for i, (row, blob) in enumerate(zip(rows, blobs)):
-        feature = QgsFeature(fields)
-        feature.setAttributes(list(row))
-        geometry = QgsGeometry()
-        geometry.fromWkb(blob)
-        feature.setGeometry(geometry)
-        batch.append(feature)
-        if len(batch) == FEATURE_BATCH or i == len(rows) - 1:
-            target.addFeatures(batch, QgsFeatureSink.Flag.FastInsert)
-            batch = []
-            if progress((i + 1) / len(rows)) is False:
-                raise Cancelled()
-    if isinstance(target, _ReopenedGeoPackage):
-        target.close()
-
-
-class _ReopenedGeoPackage:
-    """The staged GeoPackage of a closed sink, opened again to add features through QGIS
-    (where geopackage_bulk cannot append)."""
-
-    def __init__(self, path, sink, why):
-        from qgis.core import QgsVectorLayer
-
-        self._layer = QgsVectorLayer(path, "staged", "ogr")
-        self.destination, self.temporary, self._name = sink.destination, sink.temporary, sink.name
-        if not self._layer.isValid() or self._layer.fields().indexOf("stroke_type") < 0:
-            # The sink left no usable table (a full disk, say): say why, on the user's path.
-            self.close()
-            raise outputs.write_failure(self._name, self.destination, why, self.temporary)
-
-    def close(self):
-        """Let go of the file now (before the staged file is renamed or removed)."""
-        layer, self._layer = self._layer, None
-        if layer is not None:
-            sip.delete(layer)
-
-    def addFeatures(self, features, flags=None):  # noqa: N802 (QGIS's name)
-        # The layer's fields start with the GeoPackage's fid: place the values by name.
-        fields = self._layer.fields()
-        moved = []
-        for feature in features:
-            names = feature.fields().names()
-            values = [None] * fields.count()
-            for name, value in zip(names, feature.attributes()):
-                values[fields.indexOf(name)] = value
-            copy = QgsFeature(fields)
-            copy.setAttributes(values)
-            copy.setGeometry(feature.geometry())
-            moved.append(copy)
-        ok, _ = self._layer.dataProvider().addFeatures(moved)
-        if not ok:
-            raise outputs.write_failure(self._name, self.destination,
-                                        self._layer.dataProvider().lastError(), self.temporary)
-        return True

@@ -967,14 +967,14 @@ def test_bulk_geopackage_writes_what_a_feature_sink_writes(run_sketch, rate, big
     and a spatial index holding every feature.  Three runs: bulk; feature sinks in batches
     (the path of every other format); the bulk writer unavailable (the file reopened)."""
     from terrain_sketch.algorithms import geopackage_bulk
-    from terrain_sketch.algorithms import sketch as sketch_alg
+    from terrain_sketch.algorithms import line_outputs
 
     row, col = rate(bigtujunga150, tmp_path / "r.tif")
     dumps = {}
     for how in ("bulk", "feature sinks", "reopened"):
         with monkeypatch.context() as patch:
             if how == "feature sinks":
-                patch.setattr(sketch_alg, "_staged_geopackage", lambda target: None)
+                patch.setattr(line_outputs, "_staged_geopackage", lambda target: None)
             elif how == "reopened":
                 def unavailable(*args, **kwargs):
                     raise geopackage_bulk.BulkUnavailable("planted")
