@@ -639,11 +639,6 @@ class Animate(TerrainSketchAlgorithm):
                 "{0} of the {1} observers along PATH are off the DEM (or on nodata) and are "
                 "left out.").format(on_dem.count(False), len(stations)))
         stations = [s for s, ok in zip(stations, on_dem) if ok]
-        if QgsApplication.processingRegistry().algorithmById(PANORAMA_ID) is None:
-            raise QgsProcessingException(self.tr(
-                "KIND 1 (walk): the panorama algorithm is not available ({0} is not "
-                "installed in this version of Terrain Sketch), so there is no walk of "
-                "panoramas to make. Use KIND 0 (turntable).").format(PANORAMA_ID))
         distance_area = QgsDistanceArea()
         distance_area.setSourceCrs(layout_crs, context.transformContext())
         distance_area.setEllipsoid("WGS84")

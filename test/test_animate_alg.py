@@ -415,19 +415,7 @@ def test_qgis_process_turntable(qgis_process, write_dem, tmp_path):
     assert os.path.isfile(answer["results"]["OUTPUT_GIF"])
 
 
-def test_walk_refused_clearly_without_the_panorama_algorithm(animate, dem, tmp_path):
-    from qgis.core import QgsApplication, QgsProcessingException
-
-    if QgsApplication.processingRegistry().algorithmById("terrainsketch:panorama") is not None:
-        pytest.skip("the panorama algorithm is installed")
-    path = line_layer(tmp_path, "path", [(500100.0, 4199500.0), (501000.0, 4199400.0)])
-    with pytest.raises(QgsProcessingException,
-                       match="the panorama algorithm is not available"):
-        animate(dem, tmp_path / "out", KIND=1, PATH=path, SPACING=100.0)
-    assert not (tmp_path / "out").exists()
-
-
-# ---------------------------------------------------------------------------- walk (stub)
+# ---------------------------------------------------------------------------- walk (a stand-in panorama)
 
 
 def _stub_panorama_class():
@@ -625,8 +613,7 @@ def test_turntable_on_real_dems(animate, shared_data, tmp_path, name, z_factor, 
 def panorama_installed(terrain_sketch_provider):
     from qgis.core import QgsApplication
 
-    if QgsApplication.processingRegistry().algorithmById("terrainsketch:panorama") is None:
-        pytest.skip("the panorama algorithm is not installed (branch panorama)")
+    assert QgsApplication.processingRegistry().algorithmById("terrainsketch:panorama")
 
 
 def test_walk_on_a_real_dem_frame_by_frame(animate, shared_data, tmp_path, panorama_installed):
