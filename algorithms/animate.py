@@ -77,7 +77,7 @@ PANORAMA_PARAMETERS = (
     ("FIELD_OF_VIEW", "Field of view (degrees)", 120.0, 0.001, 360.0),
     ("ANGULAR_STEP", "Angle between rays (degrees)", 0.05, 0.0001, 10.0),
     ("MIN_DISTANCE", "Nearest ring (m, 0 = two cells)", 0.0, 0.0, None),
-    ("MAX_DISTANCE", "Farthest ring (m, 0: automatic)", 0.0, 0.0, None),
+    ("MAX_DISTANCE", "Farthest ring (m, 0 = auto)", 0.0, 0.0, None),
     ("REFRACTION", "Refraction coefficient", 0.13, 0.0, 1.0),
     ("FOCAL_LENGTH", "Focal length (0 = automatic)", 0.0, 0.0, None),
     ("SKYLINE", "Draw the skyline", True, None, None),
@@ -324,7 +324,8 @@ class Animate(TerrainSketchAlgorithm):
                     definition.setMaximum(maximum)
             if name == "FIELD_OF_VIEW":
                 definition.setDefaultValue(WALK_FIELD_OF_VIEW)
-            definition.setDescription(self.tr("Walk: {0}").format(definition.description()))
+            # The walk's own short label: the panorama's, behind "Walk: ", may not fit.
+            definition.setDescription(self.tr("Walk: {0}").format(self.tr(label)))
             definition.setFlags(definition.flags() | OPTIONAL | ADVANCED)
             if "decimals" not in (definition.metadata().get("widget_wrapper") or {}):
                 # the dialog's 6 digits otherwise; the panorama's own, where it gives them

@@ -168,44 +168,44 @@ class Panorama(TerrainSketchAlgorithm):
         tr = self.tr
 
         def number(name, label, default, help_text, minimum=None, maximum=None,
-                   rarely=False):
+                   rarely=False, decimals=1):
             kwargs = {"type": QgsProcessingParameterNumber.Type.Double, "defaultValue": default}
             if minimum is not None:
                 kwargs["minValue"] = minimum
             if maximum is not None:
                 kwargs["maxValue"] = maximum
             common.add(self, QgsProcessingParameterNumber(name, tr(label), **kwargs),
-                       tr(help_text), rarely)
+                       tr(help_text), rarely, decimals)
 
         common.add(self, QgsProcessingParameterPoint(self.OBSERVER, tr("Observer")), tr(
             "Where you stand: a point on the DEM (click it on the map), in any CRS; it is "
             "transformed to the DEM's."))
         number(self.OBSERVER_HEIGHT, "Observer height above the ground (m)", 1.7,
-               "The eye above the DEM's surface at the observer, in metres.", 0.0)
+               "The eye above the DEM's surface at the observer, in metres.", 0.0, decimals=2)
         number(self.SNAP_RADIUS, "Snap radius: to the highest cell within (m, 0 = off)", 0.0,
                "Moves the observer to the highest cell centre within this ground distance "
                "first (DEMs put summits below their true height).", 0.0)
-        number(self.AZIMUTH, "Azimuth at the centre of the view (degrees from north)", 0.0,
+        number(self.AZIMUTH, "Azimuth of the view's centre (degrees from north)", 0.0,
                "The direction at the middle of the drawing, degrees clockwise from north; a "
                "360-degree view has its seam straight behind.", -360.0, 360.0)
         number(self.FIELD_OF_VIEW, "Field of view (degrees)", 360.0,
                "How wide the view is, in degrees: more than 0, at most 360.", 0.0, 360.0)
         number(self.ANGULAR_STEP, "Angular step between rays (degrees)", 0.05,
                "Degrees between neighbouring rays: the drawing's resolution across (smaller is "
-               "finer and slower).", 0.0)
+               "finer and slower).", 0.0, decimals=3)
         number(self.MIN_DISTANCE, "Minimum distance (m, 0 = two cells)", 0.0,
                "The nearest ring, in metres from the observer; 0 starts two cells away.", 0.0,
-               rarely=True)
+               rarely=True, decimals=0)
         number(self.MAX_DISTANCE, "Maximum distance (m, 0 = the DEM's farthest corner)", 0.0,
                "The farthest ring, in metres; 0 goes to the DEM's farthest corner. Rings beyond "
-               "the DEM are empty.", 0.0)
+               "the DEM are empty.", 0.0, decimals=0)
         number(self.REFRACTION, "Refraction coefficient k", 0.13,
                "Earth curvature lowers a point at distance d by d^2 (1 - k) / 2R; k = 0.13 as "
-               "most panorama generators.", -1.0, 1.0, rarely=True)
+               "most panorama generators.", -1.0, 1.0, rarely=True, decimals=2)
         number(self.VERTICAL_EXAGGERATION, "Vertical exaggeration", 1.5,
                "Multiplies the elevation angles in the drawing (panoramas are often drawn 1.3 "
-               "to 2 times higher than true).", 0.0)
-        number(self.FOCAL_LENGTH, "Focal length (layout units per radian, 0 = automatic)", 0.0,
+               "to 2 times higher than true).", 0.0, decimals=2)
+        number(self.FOCAL_LENGTH, "Focal length (units per radian, 0 = automatic)", 0.0,
                "The drawing's scale, layout units per radian of azimuth; 0 puts neighbouring "
                "rays one cell apart.", 0.0, rarely=True)
         common.add_core_cell_parameters(self)
@@ -226,7 +226,7 @@ class Panorama(TerrainSketchAlgorithm):
             self.SIMPLIFY_TOLERANCE, tr("Stroke simplification tolerance (0 = off)"),
             type=QgsProcessingParameterNumber.Type.Double, defaultValue=0.0, minValue=0.0),
             tr("In layout units (an area for Visvalingam, a distance for Douglas-Peucker); 0 "
-               "keeps every vertex."), True)
+               "keeps every vertex."), True, decimals=2)
         common.add(self, QgsProcessingParameterBoolean(
             self.SKYLINE, tr("Draw the skyline"), defaultValue=True), tr(
                 "Adds the upper outline of all rings as strokes of type 'skyline', drawn "
