@@ -240,8 +240,16 @@ def main():
               f"run of the algorithm; the QGraphicsView draws "
               f"{min(canvas_times) / min(view_times):.0f} x faster than the map canvas")
         designer.engine.cancel()
+        QgsApplication.taskManager().cancelAll()
+        wait_for(app, lambda: QgsApplication.taskManager().countActiveTasks() == 0)
         designer.close()
         QgsProject.instance().removeAllMapLayers()
+    # The figures are printed: leave without Qt's and QGIS's teardown of the designer's
+    # widgets, which crashes at interpreter exit (whatever the order of deletion tried), so
+    # that `make bench` goes on to the next benchmark.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 if __name__ == "__main__":

@@ -29,21 +29,56 @@ def tolerance_for_share(rating, sign, share):
     """
     if not 0.0 <= share <= 100.0:
         raise ValueError(f"share must be between 0 and 100 %, got {share!r}")
-    valid = np.isfinite(rating)
-    n_valid = int(np.count_nonzero(valid))
-    magnitude = sign * rating[valid]
-    magnitude = magnitude[magnitude > 0]
+    flat = np.asarray(rating, dtype=np.float64).ravel()
+    n_valid = int(np.count_nonzero(np.isfinite(flat)))
+    with np.errstate(invalid="ignore"):
+        magnitude = sign * flat
+        magnitude = magnitude[magnitude > 0]  # NaN compares False: valid cells only
     target = int(round(share / 100.0 * n_valid))
     if magnitude.size == 0 or target <= 0:
         return float(magnitude.max()) if magnitude.size else 0.0
     if target >= magnitude.size:
         return 0.0
+    return _share_boundary(magnitude, target, _prefilter_floor(magnitude, target))
+
+
+def _prefilter_floor(magnitude, target):
+    """A value at or below the (target+1)-th largest magnitude, guessed from a sample so that
+    few magnitudes lie at or above it (a panorama has millions of ratings, and a share picks a
+    few per cent); None when the share is too large for that to pay, or the guess misses."""
+    if magnitude.size < PREFILTER_FROM or 8 * (target + 1) > magnitude.size:
+        return None
+    step = magnitude.size // PREFILTER_SAMPLE
+    sample = magnitude[::step]
+    # About twice the wanted number of values lie above the guess: a miss is rare.
+    k = min(sample.size - 1, int(2.0 * (target + 1) * sample.size / magnitude.size) + 32)
+    guess = float(np.partition(sample, sample.size - 1 - k)[sample.size - 1 - k])
+    return guess if np.count_nonzero(magnitude >= guess) >= target + 1 else None
+
+
+PREFILTER_FROM = 1 << 17    # magnitudes (below: one partition of them all is quick)
+PREFILTER_SAMPLE = 1 << 16  # magnitudes in the sample the guess comes from
+
+
+def _share_boundary(magnitude, target, floor=None):
+    """The tolerance nearest to selecting ``target`` of the positive ``magnitude`` values.
+
+    floor: None, or a value with at least target + 1 magnitudes at or above it: only those are
+    partitioned (the result is the same: everything the rule looks at lies there, but for the
+    largest value below the boundary, found separately when none lies there)."""
+    top = magnitude if floor is None else magnitude[magnitude >= floor]
     # The (target+1)-th largest value: everything above it is selected, at most target cells.
-    upper = float(np.partition(magnitude, magnitude.size - target - 1)[magnitude.size - target - 1])
-    n_upper = int(np.count_nonzero(magnitude > upper))
-    below = magnitude[magnitude < upper]
-    lower = float(below.max()) if below.size else 0.0
-    n_lower = int(np.count_nonzero(magnitude > lower))
+    at = top.size - target - 1
+    upper = float(np.partition(top, at)[at])
+    n_upper = int(np.count_nonzero(top > upper))
+    below = top[top < upper]
+    if below.size or floor is None:
+        lower = float(below.max()) if below.size else 0.0
+        n_lower = int(np.count_nonzero(top > lower))
+    else:  # every value kept is the boundary's: the next one down lies below the floor
+        rest = magnitude[magnitude < floor]
+        lower = float(rest.max()) if rest.size else 0.0
+        n_lower = top.size
     return upper if target - n_upper <= n_lower - target else lower
 
 

@@ -337,3 +337,34 @@ def test_hidden_lines_clip_the_profiles_behind_a_peak():
     #   the right, from the midpoint u = 2.0 (Y 30) to u = 4.0.
     assert parts[("+orthogonal", 0)] == [[[20.0, 30.0], [25.0, 55.0], [35.0, 5.0],
                                           [40.0, 5.0]]]
+
+
+def test_share_tolerance_prefilter_changes_nothing():
+    """On big grids (a panorama's millions of samples) the share's boundary is found among
+    the largest magnitudes only, found from a sample: the tolerance is the full partition's,
+    ties, NaN and zeros included, and when every magnitude kept is the boundary's value."""
+    rng = np.random.default_rng(11)
+    grids = [rng.normal(size=(400, 1000)),
+             rng.integers(-40, 40, size=(700, 700)).astype(float),
+             np.round(rng.exponential(size=(500, 600)) * 4) * rng.choice([-1.0, 1.0], (500, 600))]
+    holes = rng.normal(size=(600, 600))
+    holes[rng.random(holes.shape) < 0.3] = np.nan
+    holes[rng.random(holes.shape) < 0.2] = 0.0
+    grids.append(holes)
+    plateau = np.concatenate((np.full(100, 5.0), np.full(200000, 3.0),
+                              rng.random(299900)))  # the boundary value fills the prefilter
+    grids.append(plateau.reshape(500, 1000))
+    prefiltered = 0
+    for rating in grids:
+        for sign in (1, -1):
+            magnitude = sign * rating[np.isfinite(rating)]
+            magnitude = magnitude[magnitude > 0]
+            n_valid = int(np.isfinite(rating).sum())
+            for share in (0.01, 0.2, 1.0, 2.5, 7.0, 30.0):
+                target = int(round(share / 100.0 * n_valid))
+                if not 0 < target < magnitude.size:
+                    continue
+                full = corecells._share_boundary(magnitude, target, None)
+                assert corecells.tolerance_for_share(rating, sign, share) == full
+                prefiltered += corecells._prefilter_floor(magnitude, target) is not None
+    assert prefiltered >= 20  # the fast path was taken, not only the full one
