@@ -415,7 +415,7 @@ def test_qgis_process_turntable(qgis_process, write_dem, tmp_path):
     assert os.path.isfile(answer["results"]["OUTPUT_GIF"])
 
 
-# ---------------------------------------------------------------------------- walk (a stand-in panorama)
+# ------------------------------------------------------------- walk (a stand-in panorama)
 
 
 def _stub_panorama_class():

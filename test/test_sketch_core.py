@@ -355,16 +355,16 @@ def test_share_tolerance_prefilter_changes_nothing():
                               rng.random(299900)))  # the boundary value fills the prefilter
     grids.append(plateau.reshape(500, 1000))
     prefiltered = 0
-    for rating in grids:
+    for values in grids:
         for sign in (1, -1):
-            magnitude = sign * rating[np.isfinite(rating)]
+            magnitude = sign * values[np.isfinite(values)]
             magnitude = magnitude[magnitude > 0]
-            n_valid = int(np.isfinite(rating).sum())
+            n_valid = int(np.isfinite(values).sum())
             for share in (0.01, 0.2, 1.0, 2.5, 7.0, 30.0):
                 target = int(round(share / 100.0 * n_valid))
                 if not 0 < target < magnitude.size:
                     continue
                 full = corecells._share_boundary(magnitude, target, None)
-                assert corecells.tolerance_for_share(rating, sign, share) == full
+                assert corecells.tolerance_for_share(values, sign, share) == full
                 prefiltered += corecells._prefilter_floor(magnitude, target) is not None
     assert prefiltered >= 20  # the fast path was taken, not only the full one
