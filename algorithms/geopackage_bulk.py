@@ -5,7 +5,7 @@ more than sketching them.  A GeoPackage is an SQLite database, so the sketch let
 create the table (its fields, geometry column, CRS, spatial index and OGR's triggers), closes it
 empty, and appends the rows here: geometry blobs built in NumPy for all features at once
 (GeoPackage binary: a header with the envelope, then ISO WKB), one ``executemany`` for the rows,
-the spatial index filled from the same envelopes (its per-row triggers, which call SpatiaLite
+the spatial index packed whole from the same envelopes (its per-row triggers, which call SpatiaLite
 style functions only GDAL provides, and OGR's feature-count triggers are dropped for the insert
 and made again), and the extent and feature count OGR keeps set to what they would be.  Reading
 the file back through OGR or QGIS gives the same features, fields and geometries as writing them
@@ -135,10 +135,12 @@ def append_lines(path, field_names, rows, blobs, envelopes, progress=None, batch
                     return False
             finite = np.isfinite(envelopes).all(axis=1)
             if has_rtree:
-                ids = (np.arange(len(rows)) + first)[finite].tolist()
-                connection.executemany(
-                    'INSERT INTO "{0}" VALUES (?, ?, ?, ?, ?)'.format(_quoted(rtree)),
-                    ((i, *box) for i, box in zip(ids, envelopes[finite].tolist())))
+                ids = (np.arange(len(rows)) + first)[finite]
+                if not _pack_rtree(connection, rtree, ids, envelopes[finite]):
+                    connection.executemany(
+                        'INSERT INTO "{0}" VALUES (?, ?, ?, ?, ?)'.format(_quoted(rtree)),
+                        ((i, *box) for i, box in zip(ids.tolist(),
+                                                     envelopes[finite].tolist())))
             for _, sql in triggers:
                 connection.execute(sql)
             if finite.any():
@@ -158,6 +160,136 @@ def append_lines(path, field_names, rows, blobs, envelopes, progress=None, batch
         return True
     finally:
         connection.close()
+
+
+# ------------------------------------------------------------------ a packed R-tree
+#
+# Filling the spatial index row by row through SQLite's R*-tree costs about 11 microseconds a
+# feature, most of a bulk append.  An empty index is instead written whole, packed by
+# Sort-Tile-Recursive (the leaves tiles of the envelopes sorted by x, then y), straight into the
+# three tables in which SQLite's rtree module keeps a tree (its documented format: nodes of
+# a fixed size holding a 2-byte depth (the root's), a 2-byte count and cells of a 64-bit id
+# and 32-bit float bounds, all big-endian; a row per entry naming its leaf; a row per node
+# naming its parent).  SQLite's own rtreecheck() approves the result (test_sketch_alg.py) and
+# any later insert or delete works on it as on a tree SQLite built.
+
+_CELL = np.dtype([("id", ">i8"), ("box", ">f4", (4,))])
+
+
+def _pack_rtree(connection, rtree, ids, envelopes):
+    """Write the index of ``ids`` (int array) with ``envelopes`` (n, 4: min x, max x, min y,
+    max y) into the empty R-tree ``rtree``; False (nothing written) when it is not empty or
+    not of the expected shape, so that rows are inserted instead."""
+    quoted = _quoted(rtree)
+    try:
+        root = connection.execute(
+            'SELECT data FROM "{0}_node" WHERE nodeno = 1'.format(quoted)).fetchone()
+        if root is None or connection.execute(
+                'SELECT 1 FROM "{0}_rowid" LIMIT 1'.format(quoted)).fetchone() is not None:
+            return False
+    except sqlite3.Error:
+        return False
+    node_size = len(root[0])
+    capacity = (node_size - 4) // _CELL.itemsize
+    if capacity < 4 or bytes(root[0][2:4]) != b"\x00\x00":
+        return False  # not the empty root of a 2-D tree: rows are inserted instead
+    if len(ids) == 0:
+        return True
+    boxes = _float32_outwards(envelopes)
+    ids = np.asarray(ids, dtype=np.int64)
+    # Bottom up: each level's (cell ids, cell boxes, node sizes), cells in node order; a
+    # level above the leaves holds as ids the indices of the nodes of the level below.
+    levels = []
+    while True:
+        order, sizes = _str_groups(boxes, capacity)
+        levels.append((ids[order], boxes[order], sizes))
+        if sizes.size == 1:
+            break
+        starts = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+        sorted_boxes = boxes[order]
+        boxes = np.column_stack((np.minimum.reduceat(sorted_boxes[:, 0], starts),
+                                 np.maximum.reduceat(sorted_boxes[:, 1], starts),
+                                 np.minimum.reduceat(sorted_boxes[:, 2], starts),
+                                 np.maximum.reduceat(sorted_boxes[:, 3], starts)))
+        ids = np.arange(sizes.size, dtype=np.int64)
+    depth = len(levels) - 1
+    # Node numbers top down: the root is 1, then each level's nodes in order.
+    counts = [level[2].size for level in levels]
+    first_number = {}
+    number = 1
+    for height in range(depth, -1, -1):
+        first_number[height] = number
+        number += counts[height]
+    nodes, parents, leaf_of = [], [], None
+    for height in range(depth, -1, -1):
+        cell_ids, cell_boxes, sizes = levels[height]
+        if height > 0:  # the cells point at nodes of the level below: their numbers
+            cell_ids = cell_ids + first_number[height - 1]
+        numbers = np.arange(sizes.size, dtype=np.int64) + first_number[height]
+        owner = np.repeat(numbers, sizes)
+        if height > 0:
+            parents.append(np.column_stack((cell_ids, owner)))
+        else:
+            leaf_of = np.column_stack((cell_ids, owner))
+        cells = np.zeros(cell_ids.size, dtype=_CELL)
+        cells["id"] = cell_ids
+        cells["box"] = cell_boxes
+        data = cells.tobytes()
+        start = 0
+        for k, size in enumerate(sizes.tolist()):
+            head = (depth if height == depth else 0).to_bytes(2, "big") + size.to_bytes(2, "big")
+            body = data[start * _CELL.itemsize:(start + size) * _CELL.itemsize]
+            nodes.append((int(numbers[k]), head + body + bytes(node_size - 4 - len(body))))
+            start += size
+    connection.execute('DELETE FROM "{0}_node"'.format(quoted))
+    connection.executemany('INSERT INTO "{0}_node" (nodeno, data) VALUES (?, ?)'.format(quoted),
+                           nodes)
+    connection.executemany(
+        'INSERT INTO "{0}_rowid" (rowid, nodeno) VALUES (?, ?)'.format(quoted),
+        leaf_of.tolist())
+    if parents:
+        connection.executemany(
+            'INSERT INTO "{0}_parent" (nodeno, parentnode) VALUES (?, ?)'.format(quoted),
+            np.concatenate(parents).tolist())
+    return True
+
+
+def _str_groups(boxes, capacity):
+    """Sort-Tile-Recursive: (order, sizes) putting ``boxes`` into nodes of at most
+    ``capacity``: vertical slices by the centres' x, each sorted by y and cut in nodes."""
+    n = len(boxes)
+    n_nodes = -(-n // capacity)
+    slices = int(np.ceil(np.sqrt(n_nodes)))
+    per_slice = slices * capacity
+    x = boxes[:, 0].astype(np.float64) + boxes[:, 1]
+    y = boxes[:, 2].astype(np.float64) + boxes[:, 3]
+    by_x = np.argsort(x, kind="stable")
+    slice_of = np.empty(n, dtype=np.int64)
+    slice_of[by_x] = np.arange(n) // per_slice
+    order = np.lexsort((y, slice_of))
+    slice_sizes = np.bincount(slice_of, minlength=slice_of.max() + 1)
+    sizes = []
+    for size in slice_sizes.tolist():
+        full, rest = divmod(size, capacity)
+        sizes.extend([capacity] * full + ([rest] if rest else []))
+    return order, np.array(sizes, dtype=np.int64)
+
+
+def _float32_outwards(envelopes):
+    """Bounds as SQLite's rtree module keeps them (rtreeValueDown and rtreeValueUp): 32-bit
+    floats, a minimum that rounded up moved down (a maximum that rounded down moved up) by
+    scaling it by 1 -+ 2^-23 before rounding again, so the entries are the ones SQLite would
+    store for the same envelopes."""
+    e = np.asarray(envelopes, dtype=np.float64)
+    towards, away = 1.0 - 1.0 / 8388608.0, 1.0 + 1.0 / 8388608.0
+    out = e.astype(np.float32)
+    low, high = e[:, [0, 2]], e[:, [1, 3]]
+    f_low, f_high = out[:, [0, 2]], out[:, [1, 3]]
+    f_low = np.where(f_low > low, (low * np.where(low < 0, away, towards)).astype(np.float32),
+                     f_low)
+    f_high = np.where(f_high < high,
+                      (high * np.where(high < 0, towards, away)).astype(np.float32), f_high)
+    return np.column_stack((f_low[:, 0], f_high[:, 0], f_low[:, 1], f_high[:, 1]))
 
 
 def _widen_extent(connection, table, envelopes):

@@ -1013,6 +1013,15 @@ def test_bulk_geopackage_writes_what_a_feature_sink_writes(run_sketch, rate, big
         with sqlite3.connect(str(path)) as db:
             index = {row[0]: row[1:] for row in db.execute(
                 f'SELECT id, minx, maxx, miny, maxy FROM "rtree_{name}_geom"')}
+            # The packed tree is one SQLite accepts as its own.
+            assert db.execute(f"SELECT rtreecheck('rtree_{name}_geom')").fetchone()[0] == "ok"
+            depth = int.from_bytes(db.execute(f'SELECT data FROM "rtree_{name}_geom_node" '
+                                              'WHERE nodeno = 1').fetchone()[0][:2], "big")
+            assert depth >= 1  # more than one node: the packing was exercised
+        with sqlite3.connect(str(tmp_path / "feature_sinks" / f"{name}.gpkg")) as db:
+            by_sqlite = {row[0]: row[1:] for row in db.execute(
+                f'SELECT id, minx, maxx, miny, maxy FROM "rtree_{name}_geom"')}
+        assert index == by_sqlite  # the entries SQLite itself stores for the same features
         assert sorted(index) == [fid for fid, _, _ in features]
         for fid, _, wkb in features:
             envelope = np.array(ogr.CreateGeometryFromWkb(bytes(wkb)).GetEnvelope())
@@ -1020,3 +1029,48 @@ def test_bulk_geopackage_writes_what_a_feature_sink_writes(run_sketch, rate, big
             assert np.all(entry[[0, 2]] <= envelope[[0, 2]])
             assert np.all(entry[[1, 3]] >= envelope[[1, 3]])
             np.testing.assert_allclose(entry, envelope, rtol=1e-6, atol=1e-6)
+
+
+def test_packed_rtree_answers_as_sqlites_own(tmp_path):
+    """geopackage_bulk packs an empty spatial index by Sort-Tile-Recursive: for every size
+    around the node capacity (one leaf, a full leaf, two levels, three), SQLite's rtreecheck()
+    accepts it, its entries are those SQLite stores when given the same envelopes row by row,
+    window queries return what a scan of the entries does, and a later insert and delete keep
+    it valid."""
+    import sqlite3
+
+    from terrain_sketch.algorithms import geopackage_bulk
+
+    rng = np.random.default_rng(5)
+    for n in (1, 50, 51, 52, 51 * 51, 51 * 51 + 1, 5000):
+        x = rng.normal(4e5, 3e4, n)
+        y = rng.normal(4.9e6, 3e4, n)
+        w, h = rng.exponential(300.0, n), rng.exponential(300.0, n)
+        envelopes = np.column_stack((x, x + w, y, y + h))
+        ids = rng.permutation(np.arange(1, 3 * n + 1))[:n]
+        packed, rowwise = (sqlite3.connect(str(tmp_path / f"{how}{n}.sqlite"),
+                                           isolation_level=None) for how in ("p", "r"))
+        for db in (packed, rowwise):
+            db.execute("CREATE VIRTUAL TABLE rt USING rtree(id, minx, maxx, miny, maxy)")
+        packed.execute("BEGIN")
+        assert geopackage_bulk._pack_rtree(packed, "rt", ids, envelopes)
+        packed.execute("COMMIT")
+        rowwise.executemany("INSERT INTO rt VALUES (?, ?, ?, ?, ?)",
+                            [(int(i), *box) for i, box in zip(ids, envelopes.tolist())])
+        assert packed.execute("SELECT rtreecheck('rt')").fetchone()[0] == "ok"
+        entries = {r[0]: r[1:] for r in packed.execute("SELECT * FROM rt")}
+        assert entries == {r[0]: r[1:] for r in rowwise.execute("SELECT * FROM rt")}
+        for _ in range(20):
+            x0, x1 = np.sort(rng.uniform(3.3e5, 4.7e5, 2))
+            y0, y1 = np.sort(rng.uniform(4.83e6, 4.97e6, 2))
+            found = {r[0] for r in packed.execute(
+                "SELECT id FROM rt WHERE maxx >= ? AND minx <= ? AND maxy >= ? AND miny <= ?",
+                (x0, x1, y0, y1))}
+            assert found == {i for i, b in entries.items()
+                             if b[1] >= x0 and b[0] <= x1 and b[3] >= y0 and b[2] <= y1}
+        packed.execute("INSERT INTO rt VALUES (0, 1, 2, 3, 4)")
+        packed.execute("DELETE FROM rt WHERE id = ?", (int(ids[0]),))
+        assert packed.execute("SELECT rtreecheck('rt')").fetchone()[0] == "ok"
+        assert packed.execute("SELECT COUNT(*) FROM rt").fetchone()[0] == n
+        # A tree that is not empty is left to SQLite's own inserts.
+        assert not geopackage_bulk._pack_rtree(packed, "rt", ids[:1], envelopes[:1])
