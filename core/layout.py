@@ -162,20 +162,17 @@ def _compiled_intervals(Y, valid, progress):
 
     D, K = Y.shape
     M = K - 1
-    # Transposed, each interval's profiles are contiguous in memory.
-    YT = np.ascontiguousarray(np.where(valid, Y, 0.0).T)
-    okT = np.ascontiguousarray(valid.T)
-    t0T = np.empty((M, D))  # every entry is written by the kernel
-    t1T = np.empty((M, D))
+    t0 = np.empty((D, M))  # every entry is written by the kernel
+    t1 = np.empty((D, M))
     chunks = min(M, 64)
     bounds = np.linspace(0, M, chunks + 1).round().astype(np.int64)
     for c in range(chunks):
         if progress is not None and progress(c / chunks) is False:
             raise Cancelled()
-        intervals_range(YT, okT, t0T, t1T, bounds[c], bounds[c + 1])
+        intervals_range(Y, valid, t0, t1, bounds[c], bounds[c + 1])
     if progress is not None and progress(1.0) is False:
         raise Cancelled()
-    return np.ascontiguousarray(t0T.T), np.ascontiguousarray(t1T.T)
+    return t0, t1
 
 
 def visible_pieces(Y, t0, t1, d, u_start, u_end):

@@ -125,13 +125,16 @@ def _all_intervals(YT, okT, t0T, t1T, backwards, env_T, env_O, env_n):
 
 
 @numba.njit(cache=True, parallel=True, nogil=True)
-def intervals_range(YT, okT, t0T, t1T, first, stop):
-    """Intervals first..stop-1 of a transposed grid (YT, okT: (K, D) contiguous), front to
-    back, into t0T, t1T (K-1, D): layout.visible_intervals calls it chunk by chunk."""
+def intervals_range(Y, ok, t0, t1, first, stop):
+    """Intervals first..stop-1 of a grid as it is (Y, ok: (D, K)), front to back, into t0, t1
+    (D, K-1), every entry of those columns written: layout.visible_intervals calls it chunk
+    by chunk.  Each interval reads its two columns in place (strided), so nothing is copied
+    or transposed."""
     no_T = np.zeros(0)
     no_O = np.zeros(0, dtype=np.int64)
     for k in numba.prange(first, stop):
-        _interval(YT[k], YT[k + 1], okT[k], okT[k + 1], t0T[k], t1T[k], False, no_T, no_O)
+        _interval(Y[:, k], Y[:, k + 1], ok[:, k], ok[:, k + 1], t0[:, k], t1[:, k], False,
+                  no_T, no_O)
 
 
 def visible_intervals(Y, valid=None, backwards=False):
