@@ -6,7 +6,6 @@ QgsFeatures made from that geometry: no Python object per feature where a GeoPac
 written.
 """
 import sqlite3
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from qgis.core import QgsFeature, QgsFeatureSink, QgsGeometry
@@ -21,31 +20,22 @@ FEATURE_BATCH = 5000
 
 def write_all(jobs, fields, feedback):
     """Write each job, (sink, output name, rows, coords, offsets), reporting progress as the
-    share of all of them; two staged GeoPackages are written at once.  Raises
-    errors.Cancelled on a cancel."""
+    share of all of them.  Raises errors.Cancelled on a cancel.
+
+    One after the other: writing two GeoPackages at once in two threads was slower (0.82 s
+    against 0.52 s for a 1000 x 1000 sketch's, measured side by side), the rows' Python
+    values contending for the GIL."""
     done = [0.0] * len(jobs)
 
-    def progress_of(k, report):
+    def progress_of(k):
         def progress(fraction):
             done[k] = fraction
-            if report:
-                feedback.setProgress(100.0 * sum(done) / len(done))
+            feedback.setProgress(100.0 * sum(done) / len(done))
             return not feedback.isCanceled()
         return progress
 
-    if len(jobs) == 2 and all(_staged_geopackage(target) for target, *_ in jobs):
-        # Two SQLite files, written at once: sqlite3 releases the GIL while it inserts
-        # (filling the spatial index is most of the time).  The thread touches no QGIS
-        # object; only this thread reports progress.
-        with ThreadPoolExecutor(1, thread_name_prefix="terrain-sketch-gpkg") as pool:
-            first_written = pool.submit(write_lines, *jobs[0], fields, progress_of(0, False))
-            try:
-                write_lines(*jobs[1], fields, progress_of(1, True))
-            finally:
-                first_written.result()
-    else:
-        for k, job in enumerate(jobs):
-            write_lines(*job, fields, progress_of(k, True))
+    for k, job in enumerate(jobs):
+        write_lines(*job, fields, progress_of(k))
 
 
 def line_arrays(lines, dims):
