@@ -301,7 +301,7 @@ def e4_sketch(ctx):
         pass
     for fn in runs.values():
         fn()  # warm up
-    repeat = max(2, ctx["repeat"] - 2)
+    repeat = ctx["repeat"] + 2  # the spread between runs here is wide: more of them
     best = in_turn(runs, repeat)
     print(f"\nE4. sketch 1000 x 1000 from a cached rating through processing.run, both "
           f"GeoPackages written, best of {repeat} in turn")
