@@ -46,6 +46,18 @@ _INITIAL_CAPACITY = 4
 COMPILED_FROM_SEGMENTS = 250_000
 
 
+def view_grid(Y, valid=None):
+    """(Y as float64, the valid mask: ``valid`` and finite), both (D, K), or ValueError."""
+    Y = np.asarray(Y, dtype=np.float64)
+    if Y.ndim != 2:
+        raise ValueError(f"expected a 2-D view grid, got {Y.ndim} dimensions")
+    finite = np.isfinite(Y)
+    valid = finite if valid is None else (np.asarray(valid, dtype=bool) & finite)
+    if valid.shape != Y.shape:
+        raise ValueError(f"valid mask of shape {valid.shape} does not match {Y.shape}")
+    return Y, valid
+
+
 def visible_intervals(Y, valid=None, progress=None):
     """Visible parameter range [t0, t1] of every segment of every profile.
 
@@ -56,13 +68,7 @@ def visible_intervals(Y, valid=None, progress=None):
     entirely hidden; t0 == t1 marks a single visible point.
     progress(fraction) is called now and then; returning False raises errors.Cancelled.
     """
-    Y = np.asarray(Y, dtype=np.float64)
-    if Y.ndim != 2:
-        raise ValueError(f"expected a 2-D view grid, got {Y.ndim} dimensions")
-    finite = np.isfinite(Y)
-    valid = finite if valid is None else (np.asarray(valid, dtype=bool) & finite)
-    if valid.shape != Y.shape:
-        raise ValueError(f"valid mask of shape {valid.shape} does not match {Y.shape}")
+    Y, valid = view_grid(Y, valid)
     D, K = Y.shape
     M = max(K - 1, 0)
     t0 = np.full((D, M), np.nan)

@@ -142,13 +142,9 @@ def visible_intervals(Y, valid=None, backwards=False):
 
     backwards: the profiles in the other order, the last one nearest: the same as
     ``layout.visible_intervals(Y[::-1], valid[::-1])`` turned back, without the copies."""
-    Y = np.asarray(Y, dtype=np.float64)
-    if Y.ndim != 2:
-        raise ValueError(f"expected a 2-D view grid, got {Y.ndim} dimensions")
-    finite = np.isfinite(Y)
-    valid = finite if valid is None else (np.asarray(valid, dtype=bool) & finite)
-    if valid.shape != Y.shape:
-        raise ValueError(f"valid mask of shape {valid.shape} does not match {Y.shape}")
+    from .layout import view_grid
+
+    Y, valid = view_grid(Y, valid)
     D, K = Y.shape
     M = max(K - 1, 0)
     t0T = np.full((M, D), np.nan)
