@@ -794,9 +794,9 @@ def panorama(z, frame, params, cell_size, layout_origin, layout_units_per_metre=
     orthogonal = rating.rate_profiles(
         zp, valid, params.metric, spacing=view.r * step_rad, z_factor=1.0,
         progress=lambda f: stages.report(0.5 * f), kernel=kernel)
-    parallel = np.ascontiguousarray(panorama_rating.rate_profiles_at(
-        zp.T, view.r, valid.T, params.metric, progress=lambda f: stages.report(0.5 + 0.5 * f),
-        kernel=kernel).T)
+    parallel = panorama_rating.rate_columns_at(
+        zp, view.r, valid, params.metric, progress=lambda f: stages.report(0.5 + 0.5 * f),
+        kernel=kernel)
     del zp
 
     stages.start("hidden lines")

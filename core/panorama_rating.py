@@ -68,6 +68,39 @@ def rate_profiles_at(z, x, valid=None, metric=AREA, progress=None, kernel=None):
     return out
 
 
+def rate_columns_at(z, x, valid=None, metric=AREA, progress=None, kernel=None):
+    """``rate_profiles_at`` of the columns of ``z`` (shape (n, P): profile p is z[:, p], at
+    positions x of shape (n,)), returned in z's shape: ``rate_profiles_at(z.T, ...).T``, the
+    same ratings, without transposed copies of z and of its ratings with numba (a panorama's
+    rays are columns of its rings-by-rays grid)."""
+    if choose_kernel(kernel) != "numba":
+        valid_t = None if valid is None else np.asarray(valid, dtype=bool).T
+        return np.ascontiguousarray(rate_profiles_at(np.asarray(z).T, x, valid_t, metric,
+                                                     progress, kernel).T)
+    if metric not in METRICS:
+        raise ValueError(f"unknown metric {metric!r}")
+    z = np.asarray(z, dtype=np.float64)
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    if z.ndim != 2 or x.shape != (z.shape[0],):
+        raise ValueError(f"positions of shape {x.shape} do not match profiles of shape "
+                         f"{z.T.shape}")
+    if x.size > 1 and not np.all(np.diff(x) > 0):
+        raise ValueError("positions must increase")
+    finite = np.isfinite(z)
+    valid = finite if valid is None else (np.asarray(valid, dtype=bool) & finite)
+    kernels = _numba_kernels()
+    out = np.full(z.shape, np.nan)
+    n_cols = z.shape[1]
+    step = max(1, int(2_000_000 // max(z.shape[0], 1)))
+    for start in range(0, n_cols, step):
+        if progress is not None and progress(start / max(n_cols, 1)) is False:
+            raise Cancelled()
+        kernels.rate_columns_at_into(z, x, valid, metric, out, start, min(n_cols, start + step))
+    if progress is not None and progress(1.0) is False:
+        raise Cancelled()
+    return out
+
+
 def _numba_rate(z, x, valid, metric, progress):
     kernels = _numba_kernels()
     out = np.empty(z.shape)

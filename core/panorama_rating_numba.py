@@ -181,3 +181,28 @@ def rate_rows_at(z, x, valid, metric):
                 _vw_run(row, x, i, j, metric == 1, line)
             i = j + 1
     return out
+
+
+@numba.njit(cache=True, parallel=True, nogil=True)
+def rate_columns_at_into(z, x, valid, metric, out, first, stop):
+    """Columns first..stop-1 of z (profiles down the first axis, at positions x) rated into
+    the same columns of out, read and written in place (strided): no transposed copies.  out
+    holds NaN where not valid on entry; the runs of valid points are written."""
+    n = z.shape[0]
+    for col in numba.prange(first, stop):
+        row = z[:, col]
+        line = out[:, col]
+        ok = valid[:, col]
+        i = 0
+        while i < n:
+            if not ok[i]:
+                i += 1
+                continue
+            j = i
+            while j + 1 < n and ok[j + 1]:
+                j += 1
+            if metric == 2:
+                _dp_run(row, x, i, j, line)
+            else:
+                _vw_run(row, x, i, j, metric == 1, line)
+            i = j + 1

@@ -757,3 +757,24 @@ def test_the_outline_of_one_pass_is_the_skyline_of_two():
         np.ascontiguousarray(Y.T), np.ascontiguousarray(ok.T))
     assert want[0].size > layout_numba.OUTLINE_CAPACITY
     assert np.array_equal(ring, want[0]) and np.allclose(lo, want[2], atol=1e-12)
+
+
+@pytest.mark.parametrize("kernel", ["numpy", "numba"])
+@pytest.mark.parametrize("metric", [rating.AREA, rating.DISTANCE, rating.DOUGLAS_PEUCKER])
+def test_ray_ratings_as_columns_are_the_rows_ratings(kernel, metric):
+    """rate_columns_at (the panorama's rays, columns of its grid, rated in place) gives
+    rate_profiles_at's ratings of the transposed grid bit for bit, nodata and late zeros
+    included, in chunks of columns as on a big grid."""
+    if kernel == "numba":
+        pytest.importorskip("numba")
+    rng = np.random.default_rng(40 + metric)
+    # numba: 2,000,000 // 2100 = 952 columns a chunk, so two chunks
+    n, p = (2100, 1000) if kernel == "numba" else (60, 300)
+    z = np.round(rng.normal(size=(n, p)).cumsum(axis=0) * 2)
+    x = np.cumsum(rng.uniform(0.5, 3.0, n))
+    valid = rng.random((n, p)) > 0.05
+    z[~valid & (rng.random((n, p)) > 0.5)] = np.nan
+    want = panorama_rating.rate_profiles_at(z.T, x, valid.T, metric, kernel=kernel).T
+    got = panorama_rating.rate_columns_at(z, x, valid, metric, kernel=kernel)
+    assert got.shape == z.shape
+    np.testing.assert_array_equal(got.view(np.int64), np.ascontiguousarray(want).view(np.int64))
