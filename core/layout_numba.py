@@ -162,8 +162,9 @@ def _no_outline(M):
 
 
 def visible_intervals_transposed(YT, validT, backwards=False):
-    """``visible_intervals`` of Y = YT.T given YT (K, D) and validT (finite values only)
-    contiguous, as the caller may keep them for several passes."""
+    """``visible_intervals`` of Y = YT.T given YT (K, D) and validT (finite values only):
+    contiguous arrays, or the transposed views of Y and its mask (each interval then reads
+    its two columns of Y in place, without a transposed copy)."""
     K, D = YT.shape
     M = max(K - 1, 0)
     t0T = np.empty((M, D))  # every entry is written by the kernel

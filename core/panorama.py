@@ -631,8 +631,9 @@ def hidden_line_intervals(alpha, valid, skyline=False, kernel=None):
     (see skyline_segments)."""
     if rating.choose_kernel(kernel) == "numba":
         from . import layout_numba
-        alpha_t = np.ascontiguousarray(alpha.T)
-        valid_t = np.ascontiguousarray(valid.T) & np.isfinite(alpha_t)
+        # Views, not copies: the kernel reads each interval's two columns in place.
+        alpha_t = alpha.T
+        valid_t = (valid & np.isfinite(alpha)).T
         if not skyline:
             return layout_numba.visible_intervals_transposed(alpha_t, valid_t)
         # The outline is the final envelope of the front-to-back scan: one pass for both.
