@@ -31,9 +31,9 @@ def tolerance_for_share(rating, sign, share):
         raise ValueError(f"share must be between 0 and 100 %, got {share!r}")
     flat = np.asarray(rating, dtype=np.float64).ravel()
     n_valid = int(np.count_nonzero(np.isfinite(flat)))
-    with np.errstate(invalid="ignore"):
-        magnitude = sign * flat
-        magnitude = magnitude[magnitude > 0]  # NaN compares False: valid cells only
+    with np.errstate(invalid="ignore"):  # NaN compares False: valid cells only
+        # sign * flat, without a temporary the size of the grid (sign is +1 or -1)
+        magnitude = flat[flat > 0] if sign > 0 else -flat[flat < 0]
     target = int(round(share / 100.0 * n_valid))
     if magnitude.size == 0 or target <= 0:
         return float(magnitude.max()) if magnitude.size else 0.0
@@ -85,4 +85,5 @@ def _share_boundary(magnitude, target, floor=None):
 def core_mask(rating, sign, tolerance):
     """Cells whose rating is beyond the tolerance on the type's side (NaN: never)."""
     with np.errstate(invalid="ignore"):
-        return sign * rating > tolerance
+        # sign * rating > tolerance, without the product's temporary (sign is +1 or -1)
+        return rating > tolerance if sign > 0 else rating < -tolerance
