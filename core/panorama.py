@@ -853,8 +853,10 @@ def find_strokes(rating, sign, core, extend_left, extend_right):
     stops = None
     if strokes.FULL in (extend_left, extend_right):
         with np.errstate(invalid="ignore"):
-            # Extensions stop at a rating zero or of the opposite sign, or before nodata.
-            stops = np.flatnonzero(~(sign * flat > 0))
+            # Extensions stop at a rating zero or of the opposite sign, or before nodata:
+            # ~(sign * flat > 0), without the product's temporary (sign is +1 or -1).
+            going = flat > 0 if sign > 0 else flat < 0
+            stops = np.flatnonzero(np.logical_not(going, out=going))
     lo = _extended(starts, flat, n, extend_left, -1, stops)
     hi = _extended(ends, flat, n, extend_right, +1, stops)
     # Extended strings are in order along each profile: merge those that overlap or touch.
