@@ -133,7 +133,7 @@ def main(argv):
     warm = results[1:] or results
     best = min(warm, key=lambda r: r["total"])
     print(f"best {'warm ' if len(results) > 1 else ''}run: {best['total']:.2f} s end to end "
-          f"(target 10 s); the lead re-measures on an idle machine")
+          f"(target 10 s)")
     print("json: " + json.dumps(results))
     app.exitQgis()
     return 0
