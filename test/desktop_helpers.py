@@ -103,5 +103,10 @@ class LayersPanel:
         root = self.project.layerTreeRoot()
         self.project.layerTreeRegistryBridge().setLayerInsertionPoint(
             QgsLayerTreeRegistryBridge.InsertionPoint(root, 0))
-        self.view.setModel(None)
-        self.view.deleteLater()
+        # The view goes now, before its model: left to deleteLater it outlived the model, and
+        # the next event loop (a later test's run) crashed in its header's size hints.
+        from qgis.PyQt import sip
+
+        view, self.view = self.view, None
+        sip.delete(view)
+        self.model = None
