@@ -40,6 +40,7 @@ from qgis.core import (
 from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QIcon
 
+from ..core.errors import Cancelled
 from . import gdal_access, input_guard, outputs
 
 ICONS = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons")
@@ -130,6 +131,9 @@ class TerrainSketchAlgorithm(QgsProcessingAlgorithm):
             except QgsProcessingException:
                 sinks.discard()
                 raise
+            except Cancelled:  # from a progress callback wherever it came (writing, say)
+                sinks.discard()
+                failure = tr("Cancelled: nothing was written.")
             except MemoryError:
                 sinks.discard()
                 failure = tr("Not enough memory for this DEM: clip it (Raster > Extraction > "

@@ -1074,3 +1074,41 @@ def test_packed_rtree_answers_as_sqlites_own(tmp_path):
         assert packed.execute("SELECT COUNT(*) FROM rt").fetchone()[0] == n
         # A tree that is not empty is left to SQLite's own inserts.
         assert not geopackage_bulk._pack_rtree(packed, "rt", ids[:1], envelopes[:1])
+
+
+@pytest.mark.parametrize("algorithm", ["sketch", "panorama"])
+def test_cancelled_while_writing_says_cancelled_and_writes_nothing(
+        terrain_sketch_provider, rate, bigtujunga150, tmp_path, monkeypatch, algorithm):
+    """A cancel that comes while the features are written (bulk GeoPackage appends) ends the
+    run as a cancel, not as a failure, with no output left."""
+    import processing
+    from qgis.core import QgsProcessingContext, QgsProcessingException
+
+    from terrain_sketch.algorithms import geopackage_bulk
+
+    feedback = LogFeedback()
+    real = geopackage_bulk.line_blobs
+
+    def cancel_then_build(*args, **kwargs):
+        feedback.cancel()  # the user presses Cancel as the writing starts
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(geopackage_bulk, "line_blobs", cancel_then_build)
+    out = tmp_path / "out"
+    out.mkdir()
+    if algorithm == "sketch":
+        params = defaults(bigtujunga150, out / "s.gpkg", out / "l.gpkg")
+    else:
+        from osgeo import gdal
+        ds = gdal.Open(str(bigtujunga150))
+        gt, width, height = ds.GetGeoTransform(), ds.RasterXSize, ds.RasterYSize
+        ds = None
+        centre = (gt[0] + gt[1] * width / 2, gt[3] + gt[5] * height / 2)
+        params = {"INPUT": str(bigtujunga150), "OBSERVER": "{0},{1}".format(*centre),
+                  "ANGULAR_STEP": 2.0, "OUTPUT_STROKES": str(out / "s.gpkg"),
+                  "OUTPUT_LAYOUT": str(out / "l.gpkg")}
+    with pytest.raises(QgsProcessingException) as raised:
+        processing.run(f"terrainsketch:{algorithm}", params, feedback=feedback,
+                       context=QgsProcessingContext())
+    assert str(raised.value).startswith("Cancelled"), str(raised.value)
+    assert os.listdir(out) == []
