@@ -46,6 +46,90 @@ _INITIAL_CAPACITY = 4
 COMPILED_FROM_SEGMENTS = 250_000
 
 
+class Envelope:
+    """Upper envelopes of the profiles added so far, front to back, one per interval k between
+    cells k and k + 1: padded (M, cap) arrays of breakpoints T (local t in [0, 1], increasing,
+    T[:, 0] = 0, T[:, n-1] = 1) and values V, n in use (0: no nearer segment yet).  Shared by
+    visible_intervals and core.placement."""
+
+    def __init__(self, n_intervals):
+        self.M = n_intervals
+        self.cap = _INITIAL_CAPACITY
+        self.T = np.zeros((self.M, self.cap))
+        self.V = np.zeros((self.M, self.cap))
+        self.n = np.zeros(self.M, np.intp)
+        self._rows = np.arange(self.M)
+
+    def add(self, a, slope, seg):
+        """The profile with segments L(t) = a + slope t where seg is True: (vis, t_lo, t_hi),
+        its visible [t_lo, t_hi] on each interval where vis, then E becomes max(E, L)."""
+        T, V, n, cap, rows = self.T, self.V, self.n, self.cap, self._rows
+        q = np.arange(cap)[None, :]
+        inside = q < n[:, None]
+        f = a[:, None] + slope[:, None] * T - V       # L - E at the breakpoints (concave)
+        ok = (f >= 0) & inside                        # >=: ties are visible
+        empty = n == 0
+        i = ok.argmax(axis=1)                         # first breakpoint on or above E
+        j = np.where(empty, -1, cap - 1 - ok[:, ::-1].argmax(axis=1))  # last one
+        vis = seg & (ok.any(axis=1) | empty)
+
+        # L - E is linear between breakpoints, so the interval's ends are where it crosses 0:
+        # between i-1 and i (f < 0 <= f) and between j and j+1 (f >= 0 > f).  Reading the ends
+        # off the breakpoint signs (first/last, not all sign changes) stays one interval even
+        # if rounding makes f a hair non-concave.
+        im = np.maximum(i - 1, 0)
+        jc = np.maximum(j, 0)
+        jp = np.minimum(jc + 1, cap - 1)
+        f_i, f_im, f_j, f_jp = f[rows, i], f[rows, im], f[rows, jc], f[rows, jp]
+        T_i, T_im, T_j, T_jp = T[rows, i], T[rows, im], T[rows, jc], T[rows, jp]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_lo = np.where(i > 0, T_im + (T_i - T_im) * (f_im / (f_im - f_i)), T_i)
+            t_hi = np.where(j < n - 1, T_j + (T_jp - T_j) * (f_j / (f_j - f_jp)), T_j)
+        t_lo = np.where(empty, 0.0, t_lo)
+        t_hi = np.where(empty, 1.0, t_hi)
+
+        # max(E, L): keep breakpoints 0..i-1 and j+1..n-1, put t_lo, t_hi between them.
+        # A single touching point (t_lo == t_hi) leaves E as it is.
+        upd = vis & (t_hi > t_lo)
+        if not upd.any():
+            return vis, t_lo, t_hi
+        new_n = i + 2 + (n - 1 - j)
+        need = int(new_n[upd].max())
+        if need > cap:
+            grow = max(need, 2 * cap) - cap
+            T = np.pad(T, ((0, 0), (0, grow)))
+            V = np.pad(V, ((0, 0), (0, grow)))
+            cap += grow
+            q = np.arange(cap)[None, :]
+        src = np.clip(np.where(q < i[:, None], q, q + (j - i - 1)[:, None]), 0, cap - 1)
+        T_new = np.take_along_axis(T, src, axis=1)
+        V_new = np.take_along_axis(V, src, axis=1)
+        at_lo = q == i[:, None]
+        at_hi = q == (i + 1)[:, None]
+        T_new = np.where(at_lo, t_lo[:, None], np.where(at_hi, t_hi[:, None], T_new))
+        V_new = np.where(at_lo, (a + slope * t_lo)[:, None],
+                         np.where(at_hi, (a + slope * t_hi)[:, None], V_new))
+        self.T = np.where(upd[:, None], T_new, T)
+        self.V = np.where(upd[:, None], V_new, V)
+        self.n = np.where(upd, new_n, n)
+        self.cap = cap
+        return vis, t_lo, t_hi
+
+    def value(self, k, t):
+        """E_k(t) for intervals k (valid indices) and local t in [0, 1]; -inf where interval k
+        has no segment yet."""
+        T, V, n = self.T[k], self.V[k], self.n[k]
+        q = np.arange(self.cap)[None, :]
+        count = np.sum((T <= t[:, None]) & (q < n[:, None]), axis=1)
+        j = np.clip(count - 1, 0, np.maximum(n - 2, 0))
+        rows = np.arange(k.size)
+        t_j, t_n = T[rows, j], T[rows, np.minimum(j + 1, self.cap - 1)]
+        v_j, v_n = V[rows, j], V[rows, np.minimum(j + 1, self.cap - 1)]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            value = np.where(t_n > t_j, v_j + (v_n - v_j) * ((t - t_j) / (t_n - t_j)), v_j)
+        return np.where(n >= 2, value, -np.inf)
+
+
 def view_grid(Y, valid=None):
     """(Y as float64, the valid mask: ``valid`` and finite), both (D, K), or ValueError."""
     Y = np.asarray(Y, dtype=np.float64)
@@ -80,70 +164,16 @@ def visible_intervals(Y, valid=None, progress=None):
     Yz = np.where(valid, Y, 0.0)  # keeps NaN out of the arithmetic; absent segments are masked
     if D * M >= COMPILED_FROM_SEGMENTS and _compiled():
         return _compiled_intervals(Y, valid, progress)
-    rows = np.arange(M)
-    cap = _INITIAL_CAPACITY
-    T = np.zeros((M, cap))      # envelope breakpoints, increasing, T[:, 0] = 0, T[:, n-1] = 1
-    V = np.zeros((M, cap))      # envelope values at the breakpoints
-    n = np.zeros(M, np.intp)    # breakpoints in use; 0: no nearer segment yet
+    envelope = Envelope(M)
     report_every = max(1, D // 100)
 
     for d in range(D):
         if progress is not None and d % report_every == 0 and progress(d / D) is False:
             raise Cancelled()
         a = Yz[d, :-1]
-        slope = Yz[d, 1:] - a
-        s = seg[d]
-        q = np.arange(cap)[None, :]
-        inside = q < n[:, None]
-        f = a[:, None] + slope[:, None] * T - V       # L - E at the breakpoints (concave)
-        ok = (f >= 0) & inside                        # >=: ties are visible
-        empty = n == 0
-        i = ok.argmax(axis=1)                         # first breakpoint on or above E
-        j = np.where(empty, -1, cap - 1 - ok[:, ::-1].argmax(axis=1))  # last one
-        vis = s & (ok.any(axis=1) | empty)
-
-        # L - E is linear between breakpoints, so the interval's ends are where it crosses 0:
-        # between i-1 and i (f < 0 <= f) and between j and j+1 (f >= 0 > f).  Reading the ends
-        # off the breakpoint signs (first/last, not all sign changes) stays one interval even
-        # if rounding makes f a hair non-concave.
-        im = np.maximum(i - 1, 0)
-        jc = np.maximum(j, 0)
-        jp = np.minimum(jc + 1, cap - 1)
-        f_i, f_im, f_j, f_jp = f[rows, i], f[rows, im], f[rows, jc], f[rows, jp]
-        T_i, T_im, T_j, T_jp = T[rows, i], T[rows, im], T[rows, jc], T[rows, jp]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_lo = np.where(i > 0, T_im + (T_i - T_im) * (f_im / (f_im - f_i)), T_i)
-            t_hi = np.where(j < n - 1, T_j + (T_jp - T_j) * (f_j / (f_j - f_jp)), T_j)
-        t_lo = np.where(empty, 0.0, t_lo)
-        t_hi = np.where(empty, 1.0, t_hi)
+        vis, t_lo, t_hi = envelope.add(a, Yz[d, 1:] - a, seg[d])
         t0[d] = np.where(vis, t_lo, np.nan)
         t1[d] = np.where(vis, t_hi, np.nan)
-
-        # max(E, L): keep breakpoints 0..i-1 and j+1..n-1, put t_lo, t_hi between them.
-        # A single touching point (t_lo == t_hi) leaves E as it is.
-        upd = vis & (t_hi > t_lo)
-        if not upd.any():
-            continue
-        new_n = i + 2 + (n - 1 - j)
-        need = int(new_n[upd].max())
-        if need > cap:
-            grow = max(need, 2 * cap) - cap
-            T = np.pad(T, ((0, 0), (0, grow)))
-            V = np.pad(V, ((0, 0), (0, grow)))
-            cap += grow
-            q = np.arange(cap)[None, :]
-        src = np.where(q < i[:, None], q, q + (j - i - 1)[:, None])
-        src = np.clip(src, 0, cap - 1)
-        T_new = np.take_along_axis(T, src, axis=1)
-        V_new = np.take_along_axis(V, src, axis=1)
-        at_lo = q == i[:, None]
-        at_hi = q == (i + 1)[:, None]
-        T_new = np.where(at_lo, t_lo[:, None], np.where(at_hi, t_hi[:, None], T_new))
-        V_new = np.where(at_lo, (a + slope * t_lo)[:, None],
-                         np.where(at_hi, (a + slope * t_hi)[:, None], V_new))
-        T = np.where(upd[:, None], T_new, T)
-        V = np.where(upd[:, None], V_new, V)
-        n = np.where(upd, new_n, n)
 
     if progress is not None and progress(1.0) is False:
         raise Cancelled()

@@ -43,12 +43,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import azimuth, view_record, views
+from . import azimuth, layout, view_record, views
 
 TOLERANCE = 1e-9  # of the drawing's height: outlines above a point by at most this hide nothing
 SNAP = 1e-9  # cells: positions this close to a lattice line are taken as on it
 DEM_SURFACE, OWN_Z, DEM_PLUS_OFFSET = 0, 1, 2
-_INITIAL_CAPACITY = 4
 
 
 def _snap_half(values):
@@ -295,78 +294,6 @@ def _crossing_of(a, b, value):
 
 # ---------------------------------------------------------------------------------- outline
 
-class _Envelope:
-    """Upper envelopes of the profiles added so far, one per interval k between cells k and
-    k + 1, as in core.layout.visible_intervals: padded (K-1, C) arrays of breakpoints T (local
-    t in [0, 1]) and values V, n in use (0: no segment yet)."""
-
-    def __init__(self, n_intervals):
-        self.M = n_intervals
-        self.cap = _INITIAL_CAPACITY
-        self.T = np.zeros((self.M, self.cap))
-        self.V = np.zeros((self.M, self.cap))
-        self.n = np.zeros(self.M, np.intp)
-
-    def add(self, a, slope, seg):
-        """max(E, L) for the profile with segments L(t) = a + slope t where seg is True."""
-        T, V, n, cap, rows = self.T, self.V, self.n, self.cap, np.arange(self.M)
-        q = np.arange(cap)[None, :]
-        inside = q < n[:, None]
-        f = a[:, None] + slope[:, None] * T - V
-        ok = (f >= 0) & inside
-        empty = n == 0
-        i = ok.argmax(axis=1)
-        j = np.where(empty, -1, cap - 1 - ok[:, ::-1].argmax(axis=1))
-        vis = seg & (ok.any(axis=1) | empty)
-        im = np.maximum(i - 1, 0)
-        jc = np.maximum(j, 0)
-        jp = np.minimum(jc + 1, cap - 1)
-        f_i, f_im, f_j, f_jp = f[rows, i], f[rows, im], f[rows, jc], f[rows, jp]
-        T_i, T_im, T_j, T_jp = T[rows, i], T[rows, im], T[rows, jc], T[rows, jp]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_lo = np.where(i > 0, T_im + (T_i - T_im) * (f_im / (f_im - f_i)), T_i)
-            t_hi = np.where(j < n - 1, T_j + (T_jp - T_j) * (f_j / (f_j - f_jp)), T_j)
-        t_lo = np.where(empty, 0.0, t_lo)
-        t_hi = np.where(empty, 1.0, t_hi)
-        upd = vis & (t_hi > t_lo)
-        if not upd.any():
-            return
-        new_n = i + 2 + (n - 1 - j)
-        need = int(new_n[upd].max())
-        if need > cap:
-            grow = max(need, 2 * cap) - cap
-            T = np.pad(T, ((0, 0), (0, grow)))
-            V = np.pad(V, ((0, 0), (0, grow)))
-            cap += grow
-            q = np.arange(cap)[None, :]
-        src = np.clip(np.where(q < i[:, None], q, q + (j - i - 1)[:, None]), 0, cap - 1)
-        T_new = np.take_along_axis(T, src, axis=1)
-        V_new = np.take_along_axis(V, src, axis=1)
-        at_lo = q == i[:, None]
-        at_hi = q == (i + 1)[:, None]
-        T_new = np.where(at_lo, t_lo[:, None], np.where(at_hi, t_hi[:, None], T_new))
-        V_new = np.where(at_lo, (a + slope * t_lo)[:, None],
-                         np.where(at_hi, (a + slope * t_hi)[:, None], V_new))
-        self.T = np.where(upd[:, None], T_new, T)
-        self.V = np.where(upd[:, None], V_new, V)
-        self.n = np.where(upd, new_n, n)
-        self.cap = cap
-
-    def value(self, k, t):
-        """E_k(t) for intervals k (valid indices) and local t in [0, 1]; -inf where interval k
-        has no segment yet."""
-        T, V, n = self.T[k], self.V[k], self.n[k]
-        q = np.arange(self.cap)[None, :]
-        count = np.sum((T <= t[:, None]) & (q < n[:, None]), axis=1)
-        j = np.clip(count - 1, 0, np.maximum(n - 2, 0))
-        rows = np.arange(k.size)
-        t_j, t_n = T[rows, j], T[rows, np.minimum(j + 1, self.cap - 1)]
-        v_j, v_n = V[rows, j], V[rows, np.minimum(j + 1, self.cap - 1)]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            value = np.where(t_n > t_j, v_j + (v_n - v_j) * ((t - t_j) / (t_n - t_j)), v_j)
-        return np.where(n >= 2, value, -np.inf)
-
-
 def _outline_at(env, u, n_intervals):
     """The outline of the profiles in ``env`` at positions u (cell units): on a cell centre
     both neighbouring intervals count (a nearer profile may end there); -inf where none."""
@@ -489,7 +416,7 @@ def visible_ranges(frame, ua, va, ya, ub, vb, yb):
     order = np.argsort(nearer, kind="stable")
     bounds = np.searchsorted(nearer[order], np.arange(D + 2))
     top = int(nearer.max())
-    env = _Envelope(M)
+    env = layout.Envelope(M)
     for d in range(top + 1):
         sel = order[bounds[d]:bounds[d + 1]]
         if sel.size and d > 0 and M > 0:
