@@ -47,7 +47,7 @@ from ..core.errors import Cancelled
 from . import any_direction, frames, style_variants, styles, view_record_store
 from . import common_parameters as common
 from .base import TerrainSketchAlgorithm, _is_null
-from .export_layout import NO_THREADING
+from .export_layout import NO_THREADING, check_page
 from .sketch import Sketch, stroke_fields
 
 PANORAMA_ID = "terrainsketch:panorama"
@@ -444,17 +444,7 @@ class Animate(TerrainSketchAlgorithm):
         margin = (self.parameterAsDouble(parameters, self.MARGIN, context)
                   if not _is_null(parameters.get(self.MARGIN)) else 4.0)
         dpi = self.parameterAsInt(parameters, self.DPI, context)
-        if not (width >= 10 and height >= 10):
-            raise QgsProcessingException(self.tr(
-                "WIDTH and HEIGHT must be at least 10 mm, not {0:g} x {1:g}.").format(
-                    width, height))
-        if not (0 <= margin and 2 * margin < min(width, height) - 5):
-            raise QgsProcessingException(self.tr(
-                "MARGIN ({0:g} mm) leaves no room for the drawing on a {1:g} x {2:g} mm page; "
-                "make it smaller.").format(margin, width, height))
-        if not 30 <= dpi <= 2400:
-            raise QgsProcessingException(
-                self.tr("DPI must be between 30 and 2400, not {0}.").format(dpi))
+        check_page(self, width, height, margin, dpi)
         labels = (self.parameterAsBoolean(parameters, self.FRAME_LABELS, context)
                   if not _is_null(parameters.get(self.FRAME_LABELS)) else False)
         duration = (self.parameterAsInt(parameters, self.FRAME_DURATION, context)

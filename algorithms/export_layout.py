@@ -60,6 +60,21 @@ def fitted_extent(extent, width, height):
                         centre.y() + h / 2)
 
 
+def check_page(alg, width, height, margin, dpi):
+    """Refuse a page (mm) and resolution the drawing cannot be exported on (exportlayout and
+    animate's frames)."""
+    if not (width >= 10 and height >= 10):
+        raise QgsProcessingException(alg.tr(
+            "WIDTH and HEIGHT must be at least 10 mm, not {0:g} x {1:g}.").format(width, height))
+    if not (0 <= margin and 2 * margin < min(width, height) - 5):
+        raise QgsProcessingException(alg.tr(
+            "MARGIN ({0:g} mm) leaves no room for the drawing on a {1:g} x {2:g} mm page; "
+            "make it smaller.").format(margin, width, height))
+    if not 30 <= dpi <= 2400:
+        raise QgsProcessingException(
+            alg.tr("DPI must be between 30 and 2400, not {0}.").format(dpi))
+
+
 class ExportLayout(TerrainSketchAlgorithm):
     ICON = "exportlayout.svg"
     LAYOUT = "LAYOUT"
@@ -175,17 +190,7 @@ class ExportLayout(TerrainSketchAlgorithm):
         width, height, margin = (self.parameterAsDouble(parameters, name, context)
                                  for name in (self.WIDTH, self.HEIGHT, self.MARGIN))
         dpi = self.parameterAsInt(parameters, self.DPI, context)
-        if not (width >= 10 and height >= 10):
-            raise QgsProcessingException(self.tr(
-                "WIDTH and HEIGHT must be at least 10 mm, not {0:g} x {1:g}.").format(
-                    width, height))
-        if not (0 <= margin and 2 * margin < min(width, height) - 5):
-            raise QgsProcessingException(self.tr(
-                "MARGIN ({0:g} mm) leaves no room for the drawing on a {1:g} x {2:g} mm page; "
-                "make it smaller.").format(margin, width, height))
-        if not 30 <= dpi <= 2400:
-            raise QgsProcessingException(
-                self.tr("DPI must be between 30 and 2400, not {0}.").format(dpi))
+        check_page(self, width, height, margin, dpi)
         targets = {}
         for name in (self.OUTPUT_PNG, self.OUTPUT_SVG, self.OUTPUT_PDF):
             path = self.parameterAsFileOutput(parameters, name, context)
