@@ -294,18 +294,27 @@ class ValueSummary:
         self.voids = dict.fromkeys(USUAL_VOIDS, 0)
 
     def add(self, dem, valid):
-        self.n_valid += int(np.count_nonzero(valid))
-        self.nan += int(np.count_nonzero(np.isnan(dem)))
-        self.infinite += int(np.count_nonzero(np.isinf(dem)))
-        self.finite_nodata += int(np.count_nonzero(np.isfinite(dem) & ~valid))
-        values = dem[valid]
-        if values.size:
-            self.low = min(self.low, float(values.min()))
-            self.high = max(self.high, float(values.max()))
+        """Count the values of a strip read by read_band (its valid cells are finite, so the
+        finite nodata cells are the finite cells less the valid ones), in few passes: ratecells
+        runs this between reading and rating, on one core."""
+        n_valid = int(np.count_nonzero(valid))
+        n_finite = int(np.count_nonzero(np.isfinite(dem)))
+        self.n_valid += n_valid
+        if n_finite < dem.size:
+            nan = int(np.count_nonzero(np.isnan(dem)))
+            self.nan += nan
+            self.infinite += dem.size - n_finite - nan
+        self.finite_nodata += n_finite - n_valid
+        if n_valid:
+            every = n_valid == dem.size
+            low = float(dem.min() if every else np.min(dem, where=valid, initial=np.inf))
+            high = float(dem.max() if every else np.max(dem, where=valid, initial=-np.inf))
+            self.low, self.high = min(self.low, low), max(self.high, high)
             self.check_range()
             if self.nodata is None:
                 for void in USUAL_VOIDS:
-                    self.voids[void] += int(np.count_nonzero(values == void))
+                    if low <= void <= high:  # else no cell holds it
+                        self.voids[void] += int(np.count_nonzero((dem == void) & valid))
 
     def check_range(self):
         """Refuse elevations whose areas would overflow (the kernels' limit)."""

@@ -169,21 +169,43 @@ class RateCells(TerrainSketchAlgorithm):
         writer = None
         self._timing = {"read": 0.0, "rate": 0.0}
         started = time.perf_counter()
+        # A DEM that fits in one strip is read once and rated both ways at once; a larger one
+        # in strips of rows, then strips of columns (see _strips).
+        whole = _profiles_per_strip(info.width) >= info.height \
+            and _profiles_per_strip(info.height) >= info.width
         try:
-            dataset = self._create(driver, temporary, layer, info, metric, z_factor, band)
-            # GDAL encodes and writes one strip while the next is read and rated.
-            writer = _StripWriter(self._write_strip, dataset)
-            summary = self._rate_rows(layer, band, dataset, row_spacing, metric, z_factor,
-                                      kernel, threads, writer, feedback)
-            if summary.n_valid == 0:
-                raise dem_reading.no_valid_elevations(band, layer)
-            feedback.pushInfo(self.tr("{0} of {1} cells hold elevations.")
-                              .format(summary.n_valid, info.width * info.height))
-            summary.warn(feedback)
-            units_and_spacing.warn_about_relief(info, summary.relief(), z_factor, row_spacing,
-                                           col_spacing, feedback)
-            self._rate_columns(layer, band, dataset, col_spacing, metric, z_factor, kernel,
-                               threads, writer, feedback)
+            dataset = self._create(driver, temporary, layer, info, metric, z_factor, band,
+                                   threads)
+            # With more than one thread, GDAL encodes and writes one strip while the next is
+            # read and rated; on one thread, each strip is written before the next is read.
+            writer = _StripWriter(self._write_strip, dataset, in_thread=threads > 1)
+            if whole:
+                dem, valid = self._read(layer, band, None)
+                self._summarise(layer, band, dem, valid, info, z_factor, row_spacing,
+                                col_spacing, feedback)
+                clock = time.perf_counter()
+                written = writer.busy_seconds
+
+                def rated(axis, first, ratings):  # each part goes to the writer when final
+                    band = dataset.GetRasterBand(1 + axis)
+                    writer.write(band, ratings, *((first, 0) if axis else (0, first)))
+
+                # Parts of one tile's width: the writer encodes each while the next is rated,
+                # and every tile is written once.
+                rating.rate_dem(
+                    dem, valid, metric, row_spacing=row_spacing, col_spacing=col_spacing,
+                    z_factor=z_factor, progress=_progress(feedback, 0.0, 0, 2, 1),
+                    kernel=kernel, threads=threads, rated=rated,
+                    part_profiles=dataset.GetRasterBand(1).GetBlockSize()[1])
+                # (less what the writer took, when it writes on this thread)
+                self._timing["rate"] += time.perf_counter() - clock - (
+                    0.0 if threads > 1 else writer.busy_seconds - written)
+                del dem, valid
+            else:
+                self._rate_rows(layer, band, dataset, info, row_spacing, col_spacing, metric,
+                                z_factor, kernel, threads, writer, feedback)
+                self._rate_columns(layer, band, dataset, col_spacing, metric, z_factor, kernel,
+                                   threads, writer, feedback)
             writer.finish()
             self._flush(dataset, destination, temporary)
             dataset = None
@@ -206,9 +228,11 @@ class RateCells(TerrainSketchAlgorithm):
             raise
         feedback.pushInfo(self.tr(
             "Read the DEM in {0:.2f} s, rated it in {1:.2f} s on {2} thread(s), wrote the "
-            "ratings in {3:.2f} s (in a thread of its own, beside the rating): {4:.2f} s in "
-            "all.").format(self._timing["read"], self._timing["rate"], threads,
-                           writer.busy_seconds, time.perf_counter() - started))
+            "ratings in {3:.2f} s ({4}): {5:.2f} s in all.").format(
+                self._timing["read"], self._timing["rate"], threads, writer.busy_seconds,
+                self.tr("in a thread of its own, beside the rating") if threads > 1
+                else self.tr("between the strips, on the same thread"),
+                time.perf_counter() - started))
         feedback.pushInfo(self.tr("Wrote {0}").format(destination))
         feedback.setProgress(100)
         return {self.OUTPUT: destination}
@@ -220,10 +244,32 @@ class RateCells(TerrainSketchAlgorithm):
     # one profile do not depend on any other profile, so the result is the same as rating the
     # whole DEM at once.
 
-    def _rate_rows(self, layer, band, dataset, row_spacing, metric, z_factor, kernel, threads,
-                   writer, feedback):
-        """Rate the rows into band 1, 0-50 % of the progress; a dem_reading.ValueSummary of
-        the DEM, gathered on the way (for the warnings about its values)."""
+    def _read(self, layer, band, window):
+        clock = time.perf_counter()
+        dem, valid = dem_reading.read_band(layer, band, window=window)
+        self._timing["read"] += time.perf_counter() - clock
+        return dem, valid
+
+    def _summarise(self, layer, band, dem, valid, info, z_factor, row_spacing, col_spacing,
+                   feedback, summary=None):
+        """The DEM's values (``dem``, or ``summary`` gathered strip by strip) checked and
+        warned about; refuses a DEM without elevations."""
+        if summary is None:
+            summary = dem_reading.ValueSummary(layer, band, z_factor)
+            summary.add(dem, valid)
+        if summary.n_valid == 0:
+            raise dem_reading.no_valid_elevations(band, layer)
+        feedback.pushInfo(self.tr("{0} of {1} cells hold elevations.")
+                          .format(summary.n_valid, info.width * info.height))
+        summary.warn(feedback)
+        units_and_spacing.warn_about_relief(info, summary.relief(), z_factor, row_spacing,
+                                            col_spacing, feedback)
+        return summary
+
+    def _rate_rows(self, layer, band, dataset, info, row_spacing, col_spacing, metric,
+                   z_factor, kernel, threads, writer, feedback):
+        """Rate the rows into band 1, 0-50 % of the progress, then check and warn about the
+        DEM's values (gathered on the way)."""
         height, width = dataset.RasterYSize, dataset.RasterXSize
         out_band = dataset.GetRasterBand(1)
         row_spacing = np.broadcast_to(np.asarray(row_spacing, dtype=np.float64), (height,))
@@ -231,10 +277,8 @@ class RateCells(TerrainSketchAlgorithm):
         for r0, n in _strips(height, width, out_band.GetBlockSize()[1]):
             if feedback.isCanceled():
                 raise Cancelled()
-            clock = time.perf_counter()
-            dem, valid = dem_reading.read_band(layer, band, window=(r0, 0, n, width))
+            dem, valid = self._read(layer, band, (r0, 0, n, width))
             summary.add(dem, valid)
-            self._timing["read"] += time.perf_counter() - clock
             clock = time.perf_counter()
             rated = rating.rate_profiles(
                 dem, valid, metric, spacing=row_spacing[r0:r0 + n], z_factor=z_factor,
@@ -243,7 +287,8 @@ class RateCells(TerrainSketchAlgorithm):
             self._timing["rate"] += time.perf_counter() - clock
             del dem, valid  # rate_profiles gives NaN where the DEM has none
             writer.write(out_band, rated, 0, r0)
-        return summary
+        return self._summarise(layer, band, None, None, info, z_factor, row_spacing,
+                               col_spacing, feedback, summary)
 
     def _rate_columns(self, layer, band, dataset, col_spacing, metric, z_factor, kernel,
                       threads, writer, feedback):
@@ -253,17 +298,15 @@ class RateCells(TerrainSketchAlgorithm):
         for c0, n in _strips(width, height, out_band.GetBlockSize()[0]):
             if feedback.isCanceled():
                 raise Cancelled()
+            dem, valid = self._read(layer, band, (0, c0, height, n))
             clock = time.perf_counter()
-            dem, valid = dem_reading.read_band(layer, band, window=(0, c0, height, n))
-            self._timing["read"] += time.perf_counter() - clock
-            clock = time.perf_counter()
-            rated = rating.rate_profiles(
-                dem.T, valid.T, metric, spacing=col_spacing, z_factor=z_factor,
+            rated = rating.rate_columns(
+                dem, valid, metric, spacing=col_spacing, z_factor=z_factor,
                 progress=_progress(feedback, 0.5, c0, n, width), kernel=kernel,
                 threads=threads)
             self._timing["rate"] += time.perf_counter() - clock
             del dem, valid
-            writer.write(out_band, np.ascontiguousarray(rated.T), c0, 0)
+            writer.write(out_band, rated, c0, 0)
 
     def _write_strip(self, out_band, values, xoff, yoff, dataset):
         # With gdal.UseExceptions() (QGIS >= 3.34) GDAL raises; the reason is kept as text.
@@ -309,8 +352,9 @@ class RateCells(TerrainSketchAlgorithm):
         self._destination = destination
         return driver, outputs.temporary_beside(destination)
 
-    def _create(self, driver, temporary, layer, info, metric, z_factor, band):
-        """The empty two-band Float64 ratings raster, georeferenced and described."""
+    def _create(self, driver, temporary, layer, info, metric, z_factor, band, threads):
+        """The empty two-band Float64 ratings raster, georeferenced and described; GDAL
+        compresses its tiles on ``threads`` threads."""
         options = []
         if driver.ShortName == "GTiff":
             tile = _tile_size(info.width, info.height)
@@ -318,7 +362,8 @@ class RateCells(TerrainSketchAlgorithm):
             # ratings is final when the row pass writes it.
             options = _compression(driver) + [
                 "TILED=YES", "INTERLEAVE=BAND", "BLOCKXSIZE={0}".format(tile),
-                "BLOCKYSIZE={0}".format(tile), "BIGTIFF=IF_SAFER"]
+                "BLOCKYSIZE={0}".format(tile), "BIGTIFF=IF_SAFER",
+                "NUM_THREADS={0}".format(threads)]
         reason = None
         try:
             dataset = driver.Create(temporary, info.width, info.height, 2, gdal.GDT_Float64,
@@ -349,22 +394,25 @@ class RateCells(TerrainSketchAlgorithm):
 
 class _StripWriter:
     """Writes strips in a thread of its own: GDAL encodes and writes a strip (releasing the
-    GIL) while the main thread reads and rates the next.
+    GIL) while the main thread reads and rates the next.  in_thread=False: each write() writes
+    at once, in the caller's thread (a run capped at one thread).
 
     write(band, values, xoff, yoff) queues a strip (waiting while one is still queued, so
     at most two strips of ratings are in memory); finish() waits for the last and raises the
     writer's error, if any; abandon() stops it without raising.  A failed write stops the
     writing; the error is raised in the main thread at the next write() or at finish()."""
 
-    def __init__(self, write_strip, dataset):
+    def __init__(self, write_strip, dataset, in_thread=True):
         self._write_strip = write_strip
         self._dataset = dataset
         self._queue = queue.Queue(maxsize=1)
         self._error = None
-        self.busy_seconds = 0.0  # writing, in the writer's thread
-        self._thread = threading.Thread(target=self._run, name="terrain-sketch-writer",
-                                        daemon=True)
-        self._thread.start()
+        self.busy_seconds = 0.0  # writing (in the writer's thread)
+        self._thread = None
+        if in_thread:
+            self._thread = threading.Thread(target=self._run, name="terrain-sketch-writer",
+                                            daemon=True)
+            self._thread.start()
 
     def _run(self):
         while True:
@@ -381,6 +429,11 @@ class _StripWriter:
 
     def write(self, band, values, xoff, yoff):
         self._raise()
+        if self._thread is None:  # one thread: write here and now
+            clock = time.perf_counter()
+            self._write_strip(band, values, xoff, yoff, self._dataset)
+            self.busy_seconds += time.perf_counter() - clock
+            return
         self._queue.put((band, values, xoff, yoff))
 
     def finish(self):
@@ -394,7 +447,7 @@ class _StripWriter:
         self._write_strip = self._dataset = self._error = None
 
     def _stop(self):
-        if self._thread.is_alive():
+        if self._thread is not None and self._thread.is_alive():
             self._queue.put(None)
             self._thread.join()
 

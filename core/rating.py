@@ -97,42 +97,85 @@ def rate_profiles(z, valid=None, metric=AREA, spacing=1.0, z_factor=1.0, progres
     are the same bit for bit whatever the number.
     """
     z, valid, spacing = _prepare(z, valid, spacing, metric, z_factor)
+    kernel, threads = choose_kernel(kernel), _threads(threads)
+    if kernel == "numba":
+        out = np.empty(z.shape)
+        _numba_in_chunks(_numba_row_tasks(z, valid, spacing, metric, float(z_factor), out,
+                                          chunk_cells), progress, threads)
+        return out
     out = np.full(z.shape, np.nan)
     _rate_in_chunks([(z, valid, spacing, out)], metric, float(z_factor), progress, chunk_cells,
-                    choose_kernel(kernel), _threads(threads))
+                    threads)
+    return out
+
+
+def rate_columns(z, valid=None, metric=AREA, spacing=1.0, z_factor=1.0, progress=None,
+                 chunk_cells=None, kernel=None, threads=None):
+    """Rate every cell of each column of ``z`` (shape (n, P)), profiles running from the first
+    row to the last, ``spacing`` (one value) apart: rate_profiles(z.T, ...).T, without
+    transposed copies of the grid in the compiled kernel.  Returns a C-contiguous array of
+    z's shape."""
+    spacing = np.asarray(spacing, dtype=np.float64)
+    if spacing.ndim != 0:
+        raise ValueError("the spacing of columns must be a single value")
+    kernel = choose_kernel(kernel)
+    if kernel != "numba":
+        return np.ascontiguousarray(rate_profiles(
+            np.asarray(z).T, None if valid is None else np.asarray(valid).T, metric, spacing,
+            z_factor, progress, chunk_cells, kernel, threads).T)
+    z, valid, _ = _prepare(z, valid, 1.0, metric, z_factor)
+    _check_spacing(spacing)
+    out = np.empty(z.shape)
+    _numba_in_chunks(_numba_column_tasks(z, valid, float(spacing), metric, float(z_factor), out,
+                                         chunk_cells), progress, _threads(threads))
     return out
 
 
 def rate_dem(dem, valid=None, metric=AREA, row_spacing=1.0, col_spacing=1.0, z_factor=1.0,
-             progress=None, chunk_cells=None, kernel=None, threads=None):
+             progress=None, chunk_cells=None, kernel=None, threads=None, rated=None,
+             part_profiles=None):
     """Row and column ratings of a DEM (rows west to east, columns north to south).
 
     row_spacing: scalar or one value per row (geographic DEMs); col_spacing: scalar.
     Returns (row_rating, col_rating), each float64 of the DEM's shape, NaN where invalid.
+    rated(axis, first, ratings), if given, is called with each part of the ratings as soon as
+    it is final, so that a caller can write it while the rest is rated: axis 0, the ratings
+    of rows first, first + 1, ... (row_rating[first:...]); axis 1, of columns first, ...
+    (col_rating[:, first:...]).  The compiled kernel rates part_profiles rows (then columns)
+    at a time (None: about chunk_cells cells); the NumPy kernel rates all at once, in
+    lockstep, and gives two parts, the rows and the columns.
     """
     dem, valid, row_spacing = _prepare(dem, valid, row_spacing, metric, z_factor)
     col_spacing = np.asarray(col_spacing, dtype=np.float64)
     if col_spacing.ndim != 0:
         raise ValueError("col_spacing must be a single value")
     _check_spacing(col_spacing)
+    kernel, threads = choose_kernel(kernel), _threads(threads)
+    if kernel == "numba":
+        # Rows, then columns, each a chunk of profiles at a time on every thread; the
+        # columns are read and written in place.
+        row_rating, col_rating = np.empty(dem.shape), np.empty(dem.shape)
+        tasks = _numba_row_tasks(dem, valid, row_spacing, metric, float(z_factor), row_rating,
+                                 chunk_cells, part_profiles, rated)
+        tasks += _numba_column_tasks(dem, valid, float(col_spacing), metric, float(z_factor),
+                                     col_rating, chunk_cells, part_profiles, rated)
+        _numba_in_chunks(tasks, progress, threads)
+        return row_rating, col_rating
     row_rating = np.full(dem.shape, np.nan)
     col_rating_t = np.full(dem.shape[::-1], np.nan)
     jobs = [(dem, valid, row_spacing, row_rating),
             (dem.T, valid.T, np.full(dem.shape[1], float(col_spacing)), col_rating_t)]
-    _rate_in_chunks(jobs, metric, float(z_factor), progress, chunk_cells, choose_kernel(kernel),
-                    _threads(threads))
+    _rate_in_chunks(jobs, metric, float(z_factor), progress, chunk_cells, threads)
+    if rated is not None:
+        rated(0, 0, row_rating)
+        rated(1, 0, col_rating_t.T)
     return row_rating, col_rating_t.T
 
 
 def threads_that_run(kernel, threads):
     """How many threads ``threads`` asked of ``kernel`` gives: no more than the cores this
-    process may use, nor (numba) than numba's thread pool."""
-    running = max(1, min(int(threads), available_cores()))
-    if kernel == "numba":
-        import numba
-
-        running = min(running, numba.config.NUMBA_NUM_THREADS)
-    return running
+    process may use (either kernel runs its own threads)."""
+    return max(1, min(int(threads), available_cores()))
 
 
 def _threads(threads):
@@ -176,17 +219,15 @@ def _check_spacing(spacing):
         raise ValueError(f"spacing beyond {LARGEST_RATABLE:g} m cannot be rated")
 
 
-def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells, kernel, threads=1):
-    """Rate the rows of each job (z, valid, spacing, out), a chunk of rows at a time.
+def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells, threads=1):
+    """Rate the rows of each job (z, valid, spacing, out), a chunk of rows at a time, with
+    the NumPy kernel.
 
     Rows of all jobs (a DEM's rows and its columns) share chunks, padded with invalid cells
     to the longest, so the lockstep kernel takes max(n) steps instead of n_rows + n_cols.
     """
-    rate_rows = None
-    if kernel == "numba":
-        from .rating_numba import rate_rows
     if chunk_cells is None:
-        chunk_cells = NUMBA_CHUNK_CELLS if kernel == "numba" else DEFAULT_CHUNK_CELLS
+        chunk_cells = DEFAULT_CHUNK_CELLS
     jobs = [job for job in jobs if job[0].size]
     if not jobs:
         return
@@ -236,10 +277,7 @@ def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells, kernel, threa
                 vc[row:row + stop - start, :n] = valid[start:stop]
                 sc[row:row + stop - start] = spacing[start:stop]
                 row += stop - start
-        if kernel == "numba":
-            rated = _numba_rows(rate_rows, zc, vc, sc, z_factor, metric, threads)
-        else:
-            rated = _numpy_rows(zc, vc, sc, z_factor, metric, report, threads)
+        rated = _numpy_rows(zc, vc, sc, z_factor, metric, report, threads)
         row = 0
         for j, start, stop in pieces:
             out = jobs[j][3]
@@ -250,17 +288,108 @@ def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells, kernel, threa
         raise Cancelled()
 
 
-def _numba_rows(rate_rows, z, valid, spacing, z_factor, metric, threads):
-    """The compiled kernel on ``threads`` threads (its prange over the profiles; it releases
-    the GIL, so other Python threads run meanwhile)."""
-    import numba
+def _numba_row_tasks(z, valid, spacing, metric, z_factor, out, chunk_cells,
+                     part_profiles=None, rated=None):
+    """The parts of rating the rows of z into out with the compiled kernel (see
+    _numba_in_chunks): part_profiles rows a part (None: about chunk_cells cells); once a part
+    is rated, rated(0, its first row, its ratings) is called."""
+    from .rating_numba import rate_rows_into
 
-    before = numba.get_num_threads()
-    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-    try:
-        return rate_rows(z, valid, spacing, z_factor, metric)
-    finally:
-        numba.set_num_threads(before)
+    z, valid = np.ascontiguousarray(z), np.ascontiguousarray(valid)
+    spacing = np.ascontiguousarray(spacing)
+    n_rows, n = z.shape
+
+    def rate(start, stop):
+        return lambda: rate_rows_into(z, valid, spacing, z_factor, metric, start, stop, out)
+
+    return [_part(n, start, stop, rate, rated and (lambda a=start, b=stop: rated(0, a, out[a:b])))
+            for start, stop in _chunks(n_rows, n, chunk_cells, part_profiles)]
+
+
+def _numba_column_tasks(z, valid, spacing, metric, z_factor, out, chunk_cells,
+                        part_profiles=None, rated=None):
+    """The parts of rating the columns of z into out (as _numba_row_tasks; rated gets axis 1
+    and out[:, first:...])."""
+    from .rating_numba import rate_columns_into
+
+    z, valid = np.ascontiguousarray(z), np.ascontiguousarray(valid)
+    n, n_cols = z.shape
+
+    def rate(start, stop):
+        return lambda: rate_columns_into(z, valid, spacing, z_factor, metric, start, stop, out)
+
+    return [_part(n, start, stop, rate,
+                  rated and (lambda a=start, b=stop: rated(1, a, out[:, a:b])))
+            for start, stop in _chunks(n_cols, n, chunk_cells, part_profiles)]
+
+
+# Profiles of n cells handed to a thread at a time: about this many cells, a multiple of 8
+# profiles (so that threads rating neighbouring columns share no cache line of the output).
+# Small pieces keep every thread busy to the end of a part, whatever else runs beside.
+PIECE_CELLS = 32_768
+
+
+def _part(n, start, stop, rate, finished):
+    """(cells, pieces, finished) of profiles start..stop-1 of n cells: rate(a, b) gives the
+    callable rating profiles a..b-1."""
+    per_piece = max(8, PIECE_CELLS // max(n, 1) // 8 * 8)
+    pieces = [rate(a, min(stop, a + per_piece)) for a in range(start, stop, per_piece)]
+    return (stop - start) * n, pieces, finished
+
+
+def _chunks(n_profiles, n, chunk_cells, part_profiles):
+    """(first, stop) of chunks of ``part_profiles`` profiles of n cells (None: about
+    chunk_cells cells a chunk)."""
+    if not n:
+        return []
+    per_chunk = part_profiles or max(1, (chunk_cells or NUMBA_CHUNK_CELLS) // n)
+    return [(start, min(n_profiles, start + per_chunk))
+            for start in range(0, n_profiles, per_chunk)]
+
+
+def _numba_in_chunks(parts, progress, threads):
+    """Rate ``parts`` ((cells, pieces, finished) each) with the compiled kernel on
+    ``threads`` threads.
+
+    The pieces of all parts are queued in order and each thread takes the next as it gets
+    free, so a thread slowed by other work (the output's writer) leaves the rest to the
+    others instead of holding up the end of a part.  finished() (if not None) is called, and
+    progress reported, in this thread as each part is rated, in order.  The kernel releases
+    the GIL; each profile is rated on its own, so the ratings are the same bit for bit on
+    any number of threads.  A cancel (progress returning False) drops the pieces not yet
+    begun and waits for the others."""
+    total = max(1, sum(cells for cells, _, _ in parts))
+    done = 0
+
+    def report(fraction):
+        if progress is not None and progress(fraction) is False:
+            raise Cancelled()
+
+    if threads <= 1 or sum(len(pieces) for _, pieces, _ in parts) <= 1:
+        for cells, pieces, finished in parts:
+            report(done / total)
+            for piece in pieces:
+                piece()
+            if finished is not None:
+                finished()
+            done += cells
+        report(1.0)
+        return
+    with ThreadPoolExecutor(threads, thread_name_prefix="terrain-sketch-rating") as pool:
+        queued = [[pool.submit(piece) for piece in pieces] for _, pieces, _ in parts]
+        try:
+            for (cells, pieces, finished), futures in zip(parts, queued):
+                for k, future in enumerate(futures):
+                    future.result()
+                    report((done + cells * (k + 1) / len(futures)) / total)
+                if finished is not None:
+                    finished()
+                done += cells
+        except BaseException:
+            for future in (future for futures in queued for future in futures):
+                future.cancel()
+            raise
+    report(1.0)
 
 
 def _numpy_rows(z, valid, spacing, z_factor, metric, report, threads):

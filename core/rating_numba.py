@@ -1,9 +1,10 @@
 """Compiled rating kernels (numba), giving the same ratings as rating.py bit for bit.
 
-Imported only when numba is importable.  Each profile is rated on its own, profiles in
-parallel threads.  Visvalingam finds the least metric of a run of valid cells at the root of a
-tournament tree, lowest index first on ties, as the NumPy kernel's block minima do.  The
-arithmetic is written in the same order as the NumPy kernel so every rating is identical.
+Imported only when numba is importable.  Each profile is rated on its own; the kernels release
+the GIL, and rating.py runs chunks of profiles on several threads at once.  Visvalingam finds
+the least metric of a run of valid cells at the root of a tournament tree, lowest index first
+on ties, as the NumPy kernel's block minima do.  The arithmetic is written in the same order as
+the NumPy kernel so every rating is identical.
 
 The rule is the NumPy kernel's (SPEC section 1): the bound is the magnitude of the previous
 rating and never falls; a zero area rates 0 only while the bound is 0, and a late zero is rated
@@ -203,30 +204,66 @@ def _dp_run(z, lo, hi, dx, zf, out):
             top += 1
 
 
-@numba.njit(cache=True, parallel=True, nogil=True)
-def rate_rows(z, valid, spacing, z_factor, metric):
-    """Ratings of every row of z (NaN where not valid), as rating.rate_profiles gives them."""
-    n_rows, n = z.shape
-    out = np.full((n_rows, n), np.nan)
-    for r in numba.prange(n_rows):
-        row = z[r]
+@numba.njit(cache=True, inline="always")
+def _rate_line(z, valid, dx, z_factor, metric, line):
+    """Rate one profile (its runs of valid cells) into line, which holds NaN beforehand."""
+    n = z.shape[0]
+    i = 0
+    while i < n:
+        if not valid[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and valid[j + 1]:
+            j += 1
+        if metric == 2:
+            _dp_run(z, i, j, dx, z_factor, line)
+        else:
+            _vw_run(z, i, j, dx, z_factor, metric == 1, line)
+        i = j + 1
+    if metric == 0:
+        scale = dx * z_factor
+        for k in range(n):
+            line[k] = line[k] * scale
+
+
+@numba.njit(cache=True, nogil=True)
+def rate_rows_into(z, valid, spacing, z_factor, metric, first, stop, out):
+    """Rate rows first..stop-1 of z (NaN where not valid) into the same rows of out, an array
+    of z's shape, as rating.rate_profiles gives them.  It releases the GIL: rating.py runs
+    chunks of rows on several threads at once."""
+    for r in range(first, stop):
         line = out[r]
-        dx = spacing[r]
-        i = 0
-        while i < n:
-            if not valid[r, i]:
-                i += 1
-                continue
-            j = i
-            while j + 1 < n and valid[r, j + 1]:
-                j += 1
-            if metric == 2:
-                _dp_run(row, i, j, dx, z_factor, line)
-            else:
-                _vw_run(row, i, j, dx, z_factor, metric == 1, line)
-            i = j + 1
-        if metric == 0:
-            scale = dx * z_factor
-            for k in range(n):
-                line[k] = line[k] * scale
-    return out
+        line[:] = np.nan
+        _rate_line(z[r], valid[r], spacing[r], z_factor, metric, line)
+
+
+# Columns gathered (and their ratings scattered) together: one pass over a cache line of the
+# grid serves this many columns, where one column at a time would fetch every line again.
+COLUMN_GROUP = 8
+
+
+@numba.njit(cache=True, nogil=True)
+def rate_columns_into(z, valid, dx, z_factor, metric, first, stop, out):
+    """Rate columns first..stop-1 of z (profiles north to south, dx apart) into the same
+    columns of out, an array of z's shape: no transposed copies of the grid.  Columns are
+    gathered COLUMN_GROUP at a time into contiguous lines and rated as rows.  It releases
+    the GIL, as rate_rows_into."""
+    n = z.shape[0]
+    group = COLUMN_GROUP
+    lines_z = np.empty((group, n))
+    lines_valid = np.empty((group, n), dtype=np.bool_)
+    lines = np.empty((group, n))
+    for c0 in range(first, stop, group):
+        m = min(group, stop - c0)
+        for i in range(n):
+            for k in range(m):
+                lines_z[k, i] = z[i, c0 + k]
+                lines_valid[k, i] = valid[i, c0 + k]
+        for k in range(m):
+            line = lines[k]
+            line[:] = np.nan
+            _rate_line(lines_z[k], lines_valid[k], dx, z_factor, metric, line)
+        for i in range(n):
+            for k in range(m):
+                out[i, c0 + k] = lines[k, i]

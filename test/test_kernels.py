@@ -191,7 +191,93 @@ def test_threads_that_run_are_capped():
     cores = rating.available_cores()
     assert rating.threads_that_run("numpy", 1) == 1
     assert rating.threads_that_run("numpy", 10 * cores) == cores
-    assert rating.threads_that_run("numba", 10 * cores) == min(cores,
-                                                               numba.config.NUMBA_NUM_THREADS)
+    assert rating.threads_that_run("numba", 10 * cores) == cores
     with pytest.raises(ValueError, match="at least 1"):
         rating.rate_dem(np.zeros((3, 3)), threads=0)
+
+
+@pytest.mark.parametrize("kernel", ["numpy", "numba"])
+@pytest.mark.parametrize("metric", rating.METRICS)
+def test_rate_columns_is_rate_profiles_of_the_transpose(kernel, metric):
+    """Columns rated in place (the compiled kernel gathers them COLUMN_GROUP at a time, here
+    37 columns: groups that do not divide them) give rate_profiles(z.T).T bit for bit."""
+    rng = np.random.default_rng(3000 + metric)
+    z = np.cumsum(rng.integers(-2, 3, (90, 37)), axis=0).astype(float)
+    z[rng.random(z.shape) < 0.03] = np.nan
+    want = rating.rate_profiles(z.T, metric=metric, spacing=25.0, z_factor=0.7,
+                                kernel="numpy").T
+    got = rating.rate_columns(z, metric=metric, spacing=25.0, z_factor=0.7, kernel=kernel)
+    assert got.shape == z.shape and got.flags.c_contiguous
+    assert_bits_equal(got, want)
+    with pytest.raises(ValueError, match="single value"):
+        rating.rate_columns(z, spacing=np.full(37, 25.0), kernel=kernel)
+
+
+@pytest.mark.parametrize("kernel", ["numpy", "numba"])
+def test_rated_parts_cover_the_ratings_once_and_are_final(kernel):
+    """rate_dem's rated(axis, first, ratings) hands over every row and every column exactly
+    once, each part already equal to what rate_dem returns (so a caller may write it at
+    once), rows before columns; the compiled kernel in parts of part_profiles profiles."""
+    rng = np.random.default_rng(41)
+    z = np.cumsum(rng.integers(-3, 4, (70, 45)), axis=1).astype(float)
+    z[5, 7:20] = np.nan
+    parts = []
+    rows, cols = rating.rate_dem(z, row_spacing=10.0, col_spacing=12.0, kernel=kernel,
+                                 threads=2, part_profiles=16,
+                                 rated=lambda axis, first, r: parts.append((axis, first,
+                                                                            r.copy())))
+    assert [p[0] for p in parts] == sorted(p[0] for p in parts)  # rows first
+    seen = {0: np.zeros(70, int), 1: np.zeros(45, int)}
+    for axis, first, ratings in parts:
+        if axis == 0:
+            assert ratings.shape[1] == 45
+            assert_bits_equal(ratings, rows[first:first + len(ratings)])
+            seen[0][first:first + len(ratings)] += 1
+        else:
+            assert ratings.shape[0] == 70
+            assert_bits_equal(ratings, cols[:, first:first + ratings.shape[1]])
+            seen[1][first:first + ratings.shape[1]] += 1
+    assert (seen[0] == 1).all() and (seen[1] == 1).all()
+    if kernel == "numba":
+        assert [len(p[2]) if p[0] == 0 else p[2].shape[1] for p in parts] == \
+            [16, 16, 16, 16, 6, 16, 16, 13]
+    want = rating.rate_dem(z, row_spacing=10.0, col_spacing=12.0, kernel="numpy", threads=1)
+    assert_bits_equal(rows, want[0])
+    assert_bits_equal(cols, want[1])
+
+
+def test_numba_pieces_run_on_several_threads_and_a_cancel_stops_them(monkeypatch):
+    """The compiled kernel's pieces really go to several threads (not this one), and a
+    cancel drops the pieces not begun: fewer are rated than there are."""
+    import threading
+    import time
+
+    from terrain_sketch.core import rating_numba
+
+    seen, count = set(), []
+    real = rating_numba.rate_rows_into
+
+    def spying(*args):  # and slow enough that a cancel comes while most are queued
+        seen.add(threading.get_ident())
+        count.append(1)
+        time.sleep(0.005)
+        return real(*args)
+
+    monkeypatch.setattr(rating_numba, "rate_rows_into", spying)
+    monkeypatch.setattr(rating, "PIECE_CELLS", 2_000)  # 8 rows a piece (a multiple of 8)
+    z = np.random.default_rng(5).random((400, 200))
+    rating.rate_profiles(z, kernel="numba", threads=2)
+    assert len(count) == 50 and len(seen) == 2 and threading.get_ident() not in seen
+    count.clear()
+    calls = []
+
+    def cancel(fraction):
+        calls.append(fraction)
+        return len(calls) < 3
+
+    with pytest.raises(rating.Cancelled):
+        rating.rate_profiles(z, kernel="numba", threads=2, progress=cancel)
+    assert len(count) < 25
+    done = len(count)
+    time.sleep(0.1)
+    assert len(count) == done  # the pieces begun have ended: nothing runs on

@@ -175,9 +175,10 @@ def test_existing_output_is_replaced(run_alg, write_dem, tmp_path):
 
 @pytest.fixture()
 def spy(monkeypatch):
-    """Replace rate_profiles by a recorder that rates nothing: it returns the elevations times
-    each profile's spacing, so the written bands show which spacing every row and column got
-    and where each strip landed."""
+    """Replace rate_profiles (and rate_columns and rate_dem, through it) by a recorder that
+    rates nothing: it returns the elevations times each profile's spacing, so the written bands
+    show which spacing every row and column got and where each strip landed.  Column calls
+    are recorded as rows of the transposed strip."""
     calls = []
 
     def fake_rate_profiles(z, valid=None, metric=0, spacing=1.0, z_factor=1.0, progress=None,
@@ -191,7 +192,28 @@ def spy(monkeypatch):
         per_row = np.broadcast_to(spacing.reshape(-1), (z.shape[0],))
         return np.where(valid, z * per_row[:, None], np.nan)
 
+    def fake_rate_columns(z, valid=None, metric=0, spacing=1.0, z_factor=1.0, progress=None,
+                          chunk_cells=None, kernel=None, threads=None):
+        assert np.ndim(spacing) == 0
+        return fake_rate_profiles(np.asarray(z).T, np.asarray(valid).T, metric, spacing,
+                                  z_factor, progress, chunk_cells, kernel, threads).T
+
+    def fake_rate_dem(dem, valid=None, metric=0, row_spacing=1.0, col_spacing=1.0,
+                      z_factor=1.0, progress=None, chunk_cells=None, kernel=None, threads=None,
+                      rated=None, part_profiles=None):
+        assert np.ndim(col_spacing) == 0
+        rows = fake_rate_profiles(dem, valid, metric, row_spacing, z_factor, progress,
+                                  chunk_cells, kernel, threads)
+        columns = fake_rate_columns(dem, valid, metric, col_spacing, z_factor, progress,
+                                    chunk_cells, kernel, threads)
+        if rated is not None:
+            rated(0, 0, rows)
+            rated(1, 0, columns)
+        return rows, columns
+
     monkeypatch.setattr(rating, "rate_profiles", fake_rate_profiles)
+    monkeypatch.setattr(rating, "rate_columns", fake_rate_columns)
+    monkeypatch.setattr(rating, "rate_dem", fake_rate_dem)
     return calls
 
 
@@ -312,7 +334,8 @@ def test_failure_in_the_core_leaves_no_file(run_alg, write_dem, tmp_path, monkey
     def broken(*args, **kwargs):
         raise RuntimeError("kernel exploded")
 
-    monkeypatch.setattr(rating, "rate_profiles", broken)
+    for name in ("rate_profiles", "rate_columns", "rate_dem"):
+        monkeypatch.setattr(rating, name, broken)
     dem = write_dem(tmp_path / "dem.tif", terrain(6, 6), (0, 30, 0, 0, 0, -30), 32611)
     (tmp_path / "out").mkdir()
     with pytest.raises(Exception, match="kernel exploded"):
@@ -378,19 +401,26 @@ def test_missing_input_is_refused(run_alg, tmp_path):
 
 @pytest.fixture()
 def core_calls(monkeypatch):
-    """Count the calls of the real rate_profiles (and the cells each got), rating as usual."""
+    """Count the calls of the real rate_profiles and rate_columns (and the cells each got),
+    rating as usual; a column call is counted as (columns, rows), the profiles it rates."""
     class Calls(list):
         """The shape of each call's profiles; .spacings: each call's spacing per profile."""
 
     calls = Calls()
-    real = rating.rate_profiles
+    real_rows, real_columns = rating.rate_profiles, rating.rate_columns
 
-    def counted(z, valid=None, metric=0, spacing=1.0, *args, **kwargs):
+    def counted_rows(z, valid=None, metric=0, spacing=1.0, *args, **kwargs):
         calls.append(np.shape(z))
         spacings.append(np.broadcast_to(np.array(spacing, dtype=float), np.shape(z)[:1]))
-        return real(z, valid, metric, spacing, *args, **kwargs)
+        return real_rows(z, valid, metric, spacing, *args, **kwargs)
 
-    monkeypatch.setattr(rating, "rate_profiles", counted)
+    def counted_columns(z, valid=None, metric=0, spacing=1.0, *args, **kwargs):
+        calls.append(np.shape(z)[::-1])
+        spacings.append(np.broadcast_to(np.array(spacing, dtype=float), np.shape(z)[1:]))
+        return real_columns(z, valid, metric, spacing, *args, **kwargs)
+
+    monkeypatch.setattr(rating, "rate_profiles", counted_rows)
+    monkeypatch.setattr(rating, "rate_columns", counted_columns)
     spacings = calls.spacings = []
     return calls
 
@@ -675,8 +705,11 @@ def thread_line(feedback):
 @pytest.mark.parametrize("kernel", ["numpy", "numba"])
 def test_threads_setting_and_identical_ratings(run_alg, write_dem, tmp_path, monkeypatch,
                                                kernel):
-    """TERRAIN_SKETCH_THREADS caps the threads (the log says how many ran); one thread and
+    """TERRAIN_SKETCH_THREADS caps the threads (the log says how many ran): on one thread
+    the ratings are also written on that thread, no writer thread is started; one thread and
     every core write the same ratings bit for bit."""
+    import threading
+
     if kernel == "numba":
         pytest.importorskip("numba")
     monkeypatch.setenv(rating.KERNEL_VARIABLE, kernel)
@@ -684,15 +717,29 @@ def test_threads_setting_and_identical_ratings(run_alg, write_dem, tmp_path, mon
     z = terrain(90, 70, seed=21)
     z[10:14, 20] = -9999
     dem = write_dem(tmp_path / "dem.tif", z, (0, 30, 0, 0, 0, -30), 32611, -9999)
+    started = []
+    real_start = threading.Thread.start
+
+    def recording_start(thread):
+        started.append(thread.name)
+        return real_start(thread)
+
+    monkeypatch.setattr(threading.Thread, "start", recording_start)
     written = {}
     for threads in ("1", "2"):
         monkeypatch.setenv(rating.THREADS_VARIABLE, threads)
         feedback = _Log()
+        started.clear()
         run_alg(dem, tmp_path / f"r{threads}.tif", feedback=feedback)
         running = min(int(threads), rating.available_cores())
         assert thread_line(feedback) == [
             f"Rating on {running} thread(s) of {rating.available_cores()} core(s) "
             f"({rating.THREADS_VARIABLE}={threads} asks for {threads})."]
+        (timing,) = [line for line in feedback.lines if line.startswith("Read the DEM")]
+        if running == 1:
+            assert started == [] and "on the same thread" in timing
+        else:
+            assert "terrain-sketch-writer" in started and "a thread of its own" in timing
         written[threads] = read_ratings(tmp_path / f"r{threads}.tif")[:2]
     for a, b in zip(written["1"], written["2"]):
         np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
