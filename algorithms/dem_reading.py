@@ -60,16 +60,17 @@ def check_band(layer, band, what="DEM"):
                "{2}.").format(band, what, layer.bandCount()))
 
 
-def read_band(layer, band, what="DEM", window=None):
+def read_band(layer, band, what="DEM", window=None, provider=None):
     """Band ``band`` of a raster layer as float64 and its valid mask (not nodata, finite).
 
     window: (row0, col0, n_rows, n_cols), in cells from the north-west corner, to read only
     that part of the grid (None: the whole band).
+    provider: the layer's data provider (None) or a clone of it, for a thread of its own.
     The provider's block applies the layer's nodata settings: the source nodata value (unless
     the user switched it off) and any user-defined nodata ranges.
     """
     check_band(layer, band, what)
-    provider = layer.dataProvider()
+    provider = provider or layer.dataProvider()
     if window is None:
         width, height = layer.width(), layer.height()
         request = layer.extent()

@@ -42,7 +42,9 @@ BAND_DESCRIPTIONS = ("Row rating (profiles west to east)",
 
 # Cells of the DEM read and rated at a time (a strip of whole rows or whole columns): the
 # memory ratecells needs beyond QGIS's own is a strip's, whatever the DEM's size, about 90
-# bytes a cell with the NumPy kernel and 55 with numba (measured; README "Memory and speed").
+# bytes a cell with the NumPy kernel and 55 with numba (measured; README "Memory and speed"),
+# and the next strip's, read ahead on more than one thread.  A DEM of at most one strip is
+# read once and rated both ways at once.
 STRIP_CELLS = 1_000_000
 # ... but at least this many profiles a strip while that stays within MAX_STRIP_CELLS (a
 # 100,000 x 100,000 mosaic: 128 x 100,000 cells, about 0.6 GB), so that the output's tiles stay
@@ -174,13 +176,14 @@ class RateCells(TerrainSketchAlgorithm):
         whole = _profiles_per_strip(info.width) >= info.height \
             and _profiles_per_strip(info.height) >= info.width
         try:
-            dataset = self._create(driver, temporary, layer, info, metric, z_factor, band,
-                                   threads)
+            dataset = self._create(driver, temporary, layer, info, metric, z_factor, band)
             # With more than one thread, GDAL encodes and writes one strip while the next is
             # read and rated; on one thread, each strip is written before the next is read.
             writer = _StripWriter(self._write_strip, dataset, in_thread=threads > 1)
             if whole:
-                dem, valid = self._read(layer, band, None)
+                clock = time.perf_counter()
+                dem, valid = dem_reading.read_band(layer, band)
+                self._timing["read"] += time.perf_counter() - clock
                 self._summarise(layer, band, dem, valid, info, z_factor, row_spacing,
                                 col_spacing, feedback)
                 clock = time.perf_counter()
@@ -202,10 +205,20 @@ class RateCells(TerrainSketchAlgorithm):
                     0.0 if threads > 1 else writer.busy_seconds - written)
                 del dem, valid
             else:
-                self._rate_rows(layer, band, dataset, info, row_spacing, col_spacing, metric,
-                                z_factor, kernel, threads, writer, feedback)
-                self._rate_columns(layer, band, dataset, col_spacing, metric, z_factor, kernel,
-                                   threads, writer, feedback)
+                windows = [(r0, 0, n, info.width) for r0, n in _strips(
+                    info.height, info.width, dataset.GetRasterBand(1).GetBlockSize()[1])]
+                windows += [(0, c0, info.height, n) for c0, n in _strips(
+                    info.width, info.height, dataset.GetRasterBand(2).GetBlockSize()[0])]
+                # With more than one thread, the next strip is read while this one is rated.
+                reader = _StripReader(layer, band, windows, in_thread=threads > 1)
+                try:
+                    self._rate_rows(layer, band, dataset, info, row_spacing, col_spacing,
+                                    metric, z_factor, kernel, threads, writer, reader, feedback)
+                    self._rate_columns(layer, band, dataset, col_spacing, metric, z_factor,
+                                       kernel, threads, writer, reader, feedback)
+                finally:
+                    reader.close()
+                    self._timing["read"] += reader.busy_seconds
             writer.finish()
             self._flush(dataset, destination, temporary)
             dataset = None
@@ -244,12 +257,6 @@ class RateCells(TerrainSketchAlgorithm):
     # one profile do not depend on any other profile, so the result is the same as rating the
     # whole DEM at once.
 
-    def _read(self, layer, band, window):
-        clock = time.perf_counter()
-        dem, valid = dem_reading.read_band(layer, band, window=window)
-        self._timing["read"] += time.perf_counter() - clock
-        return dem, valid
-
     def _summarise(self, layer, band, dem, valid, info, z_factor, row_spacing, col_spacing,
                    feedback, summary=None):
         """The DEM's values (``dem``, or ``summary`` gathered strip by strip) checked and
@@ -267,7 +274,7 @@ class RateCells(TerrainSketchAlgorithm):
         return summary
 
     def _rate_rows(self, layer, band, dataset, info, row_spacing, col_spacing, metric,
-                   z_factor, kernel, threads, writer, feedback):
+                   z_factor, kernel, threads, writer, reader, feedback):
         """Rate the rows into band 1, 0-50 % of the progress, then check and warn about the
         DEM's values (gathered on the way)."""
         height, width = dataset.RasterYSize, dataset.RasterXSize
@@ -277,7 +284,7 @@ class RateCells(TerrainSketchAlgorithm):
         for r0, n in _strips(height, width, out_band.GetBlockSize()[1]):
             if feedback.isCanceled():
                 raise Cancelled()
-            dem, valid = self._read(layer, band, (r0, 0, n, width))
+            dem, valid = reader.next((r0, 0, n, width))
             summary.add(dem, valid)
             clock = time.perf_counter()
             rated = rating.rate_profiles(
@@ -291,14 +298,14 @@ class RateCells(TerrainSketchAlgorithm):
                                col_spacing, feedback, summary)
 
     def _rate_columns(self, layer, band, dataset, col_spacing, metric, z_factor, kernel,
-                      threads, writer, feedback):
+                      threads, writer, reader, feedback):
         """Rate the columns into band 2, 50-100 % of the progress."""
         height, width = dataset.RasterYSize, dataset.RasterXSize
         out_band = dataset.GetRasterBand(2)
         for c0, n in _strips(width, height, out_band.GetBlockSize()[0]):
             if feedback.isCanceled():
                 raise Cancelled()
-            dem, valid = self._read(layer, band, (0, c0, height, n))
+            dem, valid = reader.next((0, c0, height, n))
             clock = time.perf_counter()
             rated = rating.rate_columns(
                 dem, valid, metric, spacing=col_spacing, z_factor=z_factor,
@@ -352,9 +359,8 @@ class RateCells(TerrainSketchAlgorithm):
         self._destination = destination
         return driver, outputs.temporary_beside(destination)
 
-    def _create(self, driver, temporary, layer, info, metric, z_factor, band, threads):
-        """The empty two-band Float64 ratings raster, georeferenced and described; GDAL
-        compresses its tiles on ``threads`` threads."""
+    def _create(self, driver, temporary, layer, info, metric, z_factor, band):
+        """The empty two-band Float64 ratings raster, georeferenced and described."""
         options = []
         if driver.ShortName == "GTiff":
             tile = _tile_size(info.width, info.height)
@@ -362,8 +368,7 @@ class RateCells(TerrainSketchAlgorithm):
             # ratings is final when the row pass writes it.
             options = _compression(driver) + [
                 "TILED=YES", "INTERLEAVE=BAND", "BLOCKXSIZE={0}".format(tile),
-                "BLOCKYSIZE={0}".format(tile), "BIGTIFF=IF_SAFER",
-                "NUM_THREADS={0}".format(threads)]
+                "BLOCKYSIZE={0}".format(tile), "BIGTIFF=IF_SAFER"]
         reason = None
         try:
             dataset = driver.Create(temporary, info.width, info.height, 2, gdal.GDT_Float64,
@@ -390,6 +395,74 @@ class RateCells(TerrainSketchAlgorithm):
             out_band.SetNoDataValue(float("nan"))
             out_band.SetUnitType(METRIC_UNITS[metric])
         return dataset
+
+
+class _StripReader:
+    """Reads the DEM's strips, the windows given, in order: in a thread of its own, one strip
+    ahead of the caller (in_thread, with a clone of the layer's provider, so that no provider
+    is used by two threads), or when asked (next(window)).  A failed read is raised in the
+    caller's thread at next(); close() stops the thread."""
+
+    def __init__(self, layer, band, windows, in_thread=True):
+        self._layer, self._band = layer, band
+        self._windows = list(windows)
+        self.busy_seconds = 0.0  # reading (in the reader's thread)
+        self._thread = None
+        provider = layer.dataProvider().clone() if in_thread else None
+        if provider is None:
+            return
+        self._provider = provider
+        self._queue = queue.Queue(maxsize=1)
+        self._stopping = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="terrain-sketch-reader",
+                                        daemon=True)
+        self._thread.start()
+
+    def _read(self, window, provider=None):
+        clock = time.perf_counter()
+        try:
+            return dem_reading.read_band(self._layer, self._band, window=window,
+                                         provider=provider)
+        finally:
+            self.busy_seconds += time.perf_counter() - clock
+
+    def _run(self):
+        for window in self._windows:
+            try:
+                item = (window, self._read(window, self._provider), None)
+            except BaseException as error:  # noqa: BLE001 -- raised in the caller's thread
+                item = (window, None, error)
+            while not self._stopping.is_set():
+                try:
+                    self._queue.put(item, timeout=0.05)
+                    break
+                except queue.Full:
+                    continue
+            if self._stopping.is_set() or item[2] is not None:
+                return
+
+    def next(self, window):
+        """The strip of ``window``, the next of the windows given."""
+        if self._thread is None:
+            return self._read(window)
+        read, strip, error = self._queue.get()
+        if error is not None:
+            raise error
+        if read != window:
+            raise RuntimeError("strips read out of order: {0} for {1}".format(read, window))
+        return strip
+
+    def close(self):
+        if self._thread is None:
+            return
+        self._stopping.set()
+        while self._thread.is_alive():
+            try:
+                self._queue.get(timeout=0.05)  # let a waiting put() go
+            except queue.Empty:
+                pass
+        self._thread.join()
+        self._thread = self._provider = None
 
 
 class _StripWriter:

@@ -807,3 +807,43 @@ def test_strips_and_tiles_of_very_long_profiles():
     # beyond MAX_STRIP_CELLS / 128 cells a profile, the strips hold what fits
     assert rate_cells._profiles_per_strip(1_000_000) == 16
     assert list(rate_cells._strips(3, 10, 256)) == [(0, 3)]  # the whole grid in one strip
+
+
+@pytest.mark.parametrize("threads", ["1", "2"])
+def test_strips_read_ahead_keep_the_layers_nodata_settings(write_dem, tmp_path, monkeypatch,
+                                                           terrain_sketch_provider, threads):
+    """With more than one thread the strips are read ahead, in a thread of its own with a
+    clone of the layer's provider: the layer's own nodata settings (a user nodata range, the
+    source nodata value switched off) still apply, as on one thread."""
+    import processing
+    from qgis.core import QgsRasterLayer, QgsRasterRange
+
+    monkeypatch.setattr(rate_cells, "STRIP_CELLS", 12 * 30)  # 12 rows or columns a strip
+    monkeypatch.setattr(rate_cells, "MIN_STRIP_PROFILES", 1)
+    monkeypatch.setenv(rating.THREADS_VARIABLE, threads)
+    z = terrain(40, 30, seed=5)
+    z[0, 0] = -9999
+    dem = write_dem(tmp_path / "dem.tif", z, (0, 30, 0, 0, 0, -30), 32611, -9999)
+    layer = QgsRasterLayer(dem, "dem")
+    layer.dataProvider().setUseSourceNoDataValue(1, False)  # -9999 is an elevation here
+    low = int(np.percentile(z[z > 0], 10))
+    layer.dataProvider().setUserNoDataValue(1, [QgsRasterRange(0, low)])
+    out = tmp_path / f"r{threads}.tif"
+    import threading
+
+    started = []
+    real_start = threading.Thread.start
+    monkeypatch.setattr(threading.Thread, "start",
+                        lambda thread: (started.append(thread.name), real_start(thread))[1])
+    processing.run(ALG, {"INPUT": layer, "BAND": 1, "METRIC": 0, "Z_FACTOR": 1.0,
+                         "OUTPUT": str(out)})
+    assert ("terrain-sketch-reader" in started) == (rating.threads_that_run("numba", 2) > 1
+                                                    and threads == "2")
+    row, col = read_ratings(out)[:2]
+    nodata = (z >= 0) & (z <= low)
+    assert np.isnan(row[nodata]).all() and np.isnan(col[nodata]).all()
+    assert not np.isnan(row[~nodata]).any() and not np.isnan(col[~nodata]).any()
+    valid = ~nodata
+    want = rating.rate_dem(z.astype(float), valid, row_spacing=30.0, col_spacing=30.0)
+    np.testing.assert_array_equal(row.view(np.int64), want[0].view(np.int64))
+    np.testing.assert_array_equal(col.view(np.int64), want[1].view(np.int64))
