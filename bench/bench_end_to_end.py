@@ -6,7 +6,8 @@ machine falls on all of them; wall time, and the process's CPU time where thread
   E1. ratecells, 1000 x 1000 DEM, numba and NumPy kernels, against PyPI ``simplification``
       simplifying the same 2000 profiles (rows and columns) at one tolerance;
   E2. threads: ratecells and the kernels alone on one thread and on every core, and whether
-      the ratings are the same bit for bit;
+      the ratings are the same bit for bit (1000 x 1000, and ratecells on 4000 x 4000 in
+      strips); "1 thread" is the whole run capped at one thread, writing included;
   E3. output encodings of the ratings: write time, read time, size (docs/encoding.md);
   E4. sketch 1000 x 1000 from a cached rating, both GeoPackages written, against PyPI
       ``ridge_map`` drawing the same DEM's profiles to an SVG;
@@ -240,6 +241,25 @@ def e2_threads(ctx):
                     if what == "ratecells":
                         note += "; ratings bit-identical" if same else "; RATINGS DIFFER"
                 line(f"{what} {kernel}, {threads} thread(s)", wall, one, note, cpu=cpu)
+    if ctx["quick"] or cores < 2 or "numba" not in bench_rating.kernels():
+        return
+    # A DEM of many strips: reading ahead, rating and writing overlap strip by strip.
+    size = 4000
+    dem_big, what = write_big_dem(out / f"threads_{size}.tif", size)
+    runs = {threads: (lambda t=threads: run_alg(
+        "terrainsketch:ratecells", ratecells_parameters(dem_big, out / f"big_{t}.tif"),
+        {"TERRAIN_SKETCH_KERNEL": "numba", "TERRAIN_SKETCH_THREADS": str(t)}))
+        for threads in (1, cores)}
+    best = in_turn(runs, 3)
+    same = same_bits(read_bands(out / "big_1.tif"), read_bands(out / f"big_{cores}.tif"))
+    print(f"  ratecells numba, {size} x {size} ({what}), in strips, best of 3 in turn:")
+    one = best[1][0]
+    line(f"ratecells numba {size}^2, 1 thread(s)", one, one, cpu=best[1][1])
+    line(f"ratecells numba {size}^2, {cores} thread(s)", best[cores][0], one,
+         f"speed-up {one / best[cores][0]:.2f}x (target >= 1.7x); "
+         + ("ratings bit-identical" if same else "RATINGS DIFFER"), cpu=best[cores][1])
+    for path in (dem_big, out / "big_1.tif", out / f"big_{cores}.tif"):
+        os.remove(path)
 
 
 def e3_encodings(ctx):
@@ -368,9 +388,9 @@ def e5_growth(ctx):
         cores = rating.available_cores()
         mosaic = 1e10 * per_cell[-1]
         print(f"  DEMs: {what.split(',')[0]} ...; {cores} cores here.  100,000 x 100,000 "
-              f"cells at the largest size's rate: {mosaic / 3600:.1f} h on this machine, "
-              f"{mosaic * cores / 16 / 3600:.1f} h on 16 cores if rating and writing scale "
-              f"with the cores (see docs/performance.md)")
+              f"cells at the largest size's rate: {mosaic / 60:.0f} min on this machine, "
+              f"{mosaic * cores / 16 / 60:.0f} min on 16 cores if reading, rating and writing "
+              f"all scaled with the cores (they do not: see docs/performance.md)")
 
 
 def hooks(ctx):

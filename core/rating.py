@@ -155,6 +155,8 @@ def rate_dem(dem, valid=None, metric=AREA, row_spacing=1.0, col_spacing=1.0, z_f
         # Rows, then columns, each a chunk of profiles at a time on every thread; the
         # columns are read and written in place.
         row_rating, col_rating = np.empty(dem.shape), np.empty(dem.shape)
+        # One C-ordered copy of a strided DEM (a view), shared by the rows and the columns.
+        dem, valid = np.ascontiguousarray(dem), np.ascontiguousarray(valid)
         tasks = _numba_row_tasks(dem, valid, row_spacing, metric, float(z_factor), row_rating,
                                  chunk_cells, part_profiles, rated)
         tasks += _numba_column_tasks(dem, valid, float(col_spacing), metric, float(z_factor),
