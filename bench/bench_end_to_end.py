@@ -85,12 +85,14 @@ def run_alg(algorithm, parameters, env=None, log=None):
 
 
 def in_turn(runs, repeat):
-    """{name: (best wall, best CPU)} of ``runs`` ({name: fn -> (wall, cpu)}), in turn."""
+    """{name: (best wall, best CPU, median wall)} of ``runs`` ({name: fn -> (wall, cpu)}),
+    taken in turn."""
     times = {name: [] for name in runs}
     for _ in range(repeat):
         for name, fn in runs.items():
             times[name].append(fn())
-    return {name: (min(t[0] for t in ts), min(t[1] for t in ts)) for name, ts in times.items()}
+    return {name: (min(t[0] for t in ts), min(t[1] for t in ts),
+                   float(np.median([t[0] for t in ts]))) for name, ts in times.items()}
 
 
 # ---------------------------------------------------------------------------------- DEMs
@@ -224,20 +226,23 @@ def e2_threads(ctx):
                                 threads=t)
                 return time.perf_counter() - wall, time.process_time() - cpu
             runs[(kernel, threads, "kernel")] = kernel_alone
-    best = in_turn(runs, ctx["repeat"])
-    print(f"\nE2. One thread against every core ({cores}), 1000 x 1000, best of "
-          f"{ctx['repeat']} in turn (the speed-up needs idle cores: compare the CPU time)")
+    repeat = 2 * ctx["repeat"] - 1  # the machine's speed changes within a round: more
+    best = in_turn(runs, repeat)
+    print(f"\nE2. One thread against every core ({cores}), 1000 x 1000, best of {repeat} in "
+          f"turn; speed-ups of the best times and of the medians (one thread: the whole run "
+          f"capped at one thread, writing included)")
     header("x 1 thr")
     for kernel in bench_rating.kernels():
         same = same_bits(read_bands(out / f"t_{kernel}_1.tif"),
                          read_bands(out / f"t_{kernel}_{cores}.tif"))
         for what in ("kernel", "ratecells"):
-            one = best[(kernel, 1, what)][0]
+            one, one_median = best[(kernel, 1, what)][0], best[(kernel, 1, what)][2]
             for threads in sorted({1, cores}):
-                wall, cpu = best[(kernel, threads, what)]
+                wall, cpu, median = best[(kernel, threads, what)]
                 note = ""
                 if threads == cores and threads > 1:
-                    note = f"speed-up {one / wall:.2f}x (target >= 1.7x)"
+                    note = (f"speed-up {one / wall:.2f}x, of medians {one_median / median:.2f}x"
+                            " (target >= 1.7x)")
                     if what == "ratecells":
                         note += "; ratings bit-identical" if same else "; RATINGS DIFFER"
                 line(f"{what} {kernel}, {threads} thread(s)", wall, one, note, cpu=cpu)
@@ -250,14 +255,16 @@ def e2_threads(ctx):
         "terrainsketch:ratecells", ratecells_parameters(dem_big, out / f"big_{t}.tif"),
         {"TERRAIN_SKETCH_KERNEL": "numba", "TERRAIN_SKETCH_THREADS": str(t)}))
         for threads in (1, cores)}
-    best = in_turn(runs, 3)
+    best = in_turn(runs, ctx["repeat"])
     same = same_bits(read_bands(out / "big_1.tif"), read_bands(out / f"big_{cores}.tif"))
-    print(f"  ratecells numba, {size} x {size} ({what}), in strips, best of 3 in turn:")
+    print(f"  ratecells numba, {size} x {size} ({what}), in strips, best of {ctx['repeat']} "
+          f"in turn:")
     one = best[1][0]
     line(f"ratecells numba {size}^2, 1 thread(s)", one, one, cpu=best[1][1])
     line(f"ratecells numba {size}^2, {cores} thread(s)", best[cores][0], one,
-         f"speed-up {one / best[cores][0]:.2f}x (target >= 1.7x); "
-         + ("ratings bit-identical" if same else "RATINGS DIFFER"), cpu=best[cores][1])
+         f"speed-up {one / best[cores][0]:.2f}x, of medians {best[1][2] / best[cores][2]:.2f}x"
+         f" (target >= 1.7x); " + ("ratings bit-identical" if same else "RATINGS DIFFER"),
+         cpu=best[cores][1])
     for path in (dem_big, out / "big_1.tif", out / f"big_{cores}.tif"):
         os.remove(path)
 

@@ -168,10 +168,13 @@ def rate_dem(dem, valid=None, metric=AREA, row_spacing=1.0, col_spacing=1.0, z_f
     jobs = [(dem, valid, row_spacing, row_rating),
             (dem.T, valid.T, np.full(dem.shape[1], float(col_spacing)), col_rating_t)]
     _rate_in_chunks(jobs, metric, float(z_factor), progress, chunk_cells, threads)
+    # In C order, as the compiled kernel gives it (callers scan and write it row by row).
+    col_rating = np.ascontiguousarray(col_rating_t.T)
+    del col_rating_t
     if rated is not None:
         rated(0, 0, row_rating)
-        rated(1, 0, col_rating_t.T)
-    return row_rating, col_rating_t.T
+        rated(1, 0, col_rating)
+    return row_rating, col_rating
 
 
 def threads_that_run(kernel, threads):
@@ -568,25 +571,33 @@ def _visvalingam(z, valid, spacing, z_factor, use_distance, report):
     else:
         np.abs(area, out=key, where=cand)
     del cand
-    # Two-level minimum: each block keeps its least key and where it lies (lowest first).
+    # Two-level minimum: each block keeps its least key and the cell holding it (the lowest
+    # on ties).  A step costs some 40 NumPy calls on arrays of one or two values a live
+    # profile, so it is the number of calls that counts more than their size.
     block_keys = key.reshape(-1, block)
-    block_arg, block_min = _block_minima(block_keys)
+    block_min = block_keys.min(axis=1)
+    block_at = np.arange(0, size, block) + block_keys.argmin(axis=1)
     row_block_min = block_min.reshape(n_prof, n_blocks)
 
-    neg_remaining = -remaining
     steps = int(remaining[0]) if n_prof else 0
+    live_at = np.searchsorted(-remaining, -np.arange(steps), side="left").tolist()
     first_block = np.arange(n_prof) * n_blocks
     for step in range(steps):
         if step % 64 == 0:
             report(step / max(steps, 1))
-        live = int(np.searchsorted(neg_remaining, -step, side="left"))
+        live = live_at[step]
         row_block = first_block[:live] + row_block_min[:live].argmin(axis=1)
-        b = row_block * block + block_arg[row_block]
-        # Monotone rule, per run of valid cells.
-        run = run_of[b] if split else slice(0, live)
-        rated = np.sign(area[b]) * np.maximum(block_min[row_block], running[run])
-        running[run] = np.abs(rated)
-        area[b] = rated
+        b = block_at[row_block]
+        # Monotone rule, per run of valid cells: the magnitude is the least key or the
+        # bound, whichever is larger; the sign is the latest non-zero area's.
+        if split:
+            run = run_of[b]
+            bound = np.maximum(block_min[row_block], running[run])
+            running[run] = bound
+        else:
+            bound = running[:live]
+            np.maximum(block_min[row_block], bound, out=bound)
+        area[b] = np.copysign(bound, area[b])
         key[b] = np.inf
         neighbours = links.take(b, axis=0)
         a, c = neighbours[:, 0], neighbours[:, 1]
@@ -595,26 +606,29 @@ def _visvalingam(z, valid, spacing, z_factor, use_distance, report):
         # Recompute the two neighbours that are candidates (ends and eliminated points have
         # infinite keys); nb interleaves them, a then c for each profile.
         nb = neighbours.ravel()
-        old_key = key[nb]
-        neighbour = old_key != np.inf
-        nb, old_key = nb[neighbour], old_key[neighbour]
+        neighbour = key[nb] != np.inf
+        nb = nb[neighbour]
         nb_links = links.take(nb, axis=0)
         nb_prev, nb_next = nb_links[:, 0], nb_links[:, 1]
         new_area = _signed_area(zf, nb_prev, nb, nb_next)
+        if use_distance:
+            key[nb] = _distance(new_area, zf, nb_prev, nb_next, spacing[nb // width], z_factor)
+        else:
+            key[nb] = np.abs(new_area)
         # area[] serves only for its sign: a late zero keeps its latest non-zero area, whose
         # sign its rating takes (SPEC section 1; its key, 0, puts it next in line).
-        area[nb] = np.where(new_area != 0, new_area, area[nb])
-        if use_distance:
-            new_key = _distance(new_area, zf, nb_prev, nb_next, spacing[nb // width], z_factor)
-        else:
-            new_key = np.abs(new_area)
-        key[nb] = new_key
+        late = new_area == 0
+        if late.any():
+            new_area[late] = area[nb[late]]
+        area[nb] = new_area
         # Refresh b's block and the other blocks the neighbours lie in (a and c never share
         # one, b lies between them; profiles never share blocks, so no block comes twice).
         nb_block = nb // block
         other = nb_block != np.repeat(row_block, 2)[neighbour]
-        _refresh_blocks(block_keys, np.concatenate((row_block, nb_block[other])),
-                        block_min, block_arg)
+        blocks = np.concatenate((row_block, nb_block[other]))
+        at = blocks * block + block_keys.take(blocks, axis=0).argmin(axis=1)
+        block_at[blocks] = at
+        block_min[blocks] = key.take(at)
 
     area[~vp.ravel()] = np.nan
     # Back to the callers' order: a row gather with the inverse permutation.
@@ -624,17 +638,6 @@ def _visvalingam(z, valid, spacing, z_factor, use_distance, report):
     if not use_distance:
         ratings *= row_spacing[:, None] * z_factor
     return ratings
-
-
-def _block_minima(keys):
-    """(where, least key) of each row of ``keys``, a (blocks, block) array: lowest first."""
-    arg = keys.argmin(axis=1)
-    return arg, keys.ravel().take(np.arange(keys.shape[0]) * keys.shape[1] + arg)
-
-
-def _refresh_blocks(block_keys, blocks, block_min, block_arg):
-    """Recompute the least key of each of ``blocks`` and where it lies."""
-    block_arg[blocks], block_min[blocks] = _block_minima(block_keys.take(blocks, axis=0))
 
 
 def _douglas_peucker(z, valid, spacing, z_factor, report):
