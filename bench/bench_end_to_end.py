@@ -194,16 +194,18 @@ def e1_ratecells(ctx):
             "terrainsketch:ratecells", ratecells_parameters(ctx["dem_1000"], out / f"r_{k}.tif"),
             {"TERRAIN_SKETCH_KERNEL": k}))
         runs[kernel]()  # compile / warm the caches outside the timing
-    best = in_turn(runs, ctx["repeat"])
+    repeat = 2 * ctx["repeat"] - 1  # the machine's speed changes within a round: more
+    best = in_turn(runs, repeat)
     print(f"\nE1. ratecells 1000 x 1000 through processing.run, GeoTIFF written, best of "
-          f"{ctx['repeat']} in turn; DEM: {ctx['dem_what']}")
+          f"{repeat} in turn (and the ratio of the medians); DEM: {ctx['dem_what']}")
     header()
     line("simplification (Rust), 2000 profiles, one tolerance", *best["peer"][:1],
          best["peer"][0], cpu=best["peer"][1])
     for kernel, target in (("numba", "<= 1.0x"), ("numpy", "<= 2.5x")):
         if kernel in best:
             line(f"ratecells, {kernel} kernel, every tolerance", best[kernel][0],
-                 best["peer"][0], "target " + target, cpu=best[kernel][1])
+                 best["peer"][0], f"target {target}; of medians "
+                 f"{best[kernel][2] / best['peer'][2]:.2f}x", cpu=best[kernel][1])
     ctx["rating_1000"] = str(out / ("r_numba.tif" if "numba" in best else "r_numpy.tif"))
 
 
