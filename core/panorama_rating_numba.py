@@ -4,6 +4,8 @@ parallel threads.  Imported only when numba is importable."""
 import numba
 import numpy as np
 
+from .rating_numba import next_run
+
 
 @numba.njit(cache=True, inline="always")
 def _sign(v):
@@ -167,19 +169,14 @@ def rate_rows_at(z, x, valid, metric):
     for r in numba.prange(n_rows):
         row = z[r]
         line = out[r]
-        i = 0
+        ok = valid[r]
+        i, j = next_run(ok, 0)
         while i < n:
-            if not valid[r, i]:
-                i += 1
-                continue
-            j = i
-            while j + 1 < n and valid[r, j + 1]:
-                j += 1
             if metric == 2:
                 _dp_run(row, x, i, j, line)
             else:
                 _vw_run(row, x, i, j, metric == 1, line)
-            i = j + 1
+            i, j = next_run(ok, j + 1)
     return out
 
 
@@ -193,16 +190,10 @@ def rate_columns_at_into(z, x, valid, metric, out, first, stop):
         row = z[:, col]
         line = out[:, col]
         ok = valid[:, col]
-        i = 0
+        i, j = next_run(ok, 0)
         while i < n:
-            if not ok[i]:
-                i += 1
-                continue
-            j = i
-            while j + 1 < n and ok[j + 1]:
-                j += 1
             if metric == 2:
                 _dp_run(row, x, i, j, line)
             else:
                 _vw_run(row, x, i, j, metric == 1, line)
-            i = j + 1
+            i, j = next_run(ok, j + 1)

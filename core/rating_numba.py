@@ -205,22 +205,29 @@ def _dp_run(z, lo, hi, dx, zf, out):
 
 
 @numba.njit(cache=True, inline="always")
+def next_run(valid, i):
+    """(first, last) cell of the next run of valid cells of a profile from cell i on; first
+    is the profile's length when there is none."""
+    n = valid.shape[0]
+    while i < n and not valid[i]:
+        i += 1
+    j = i
+    while j + 1 < n and valid[j + 1]:
+        j += 1
+    return i, j
+
+
+@numba.njit(cache=True, inline="always")
 def _rate_line(z, valid, dx, z_factor, metric, line):
     """Rate one profile (its runs of valid cells) into line, which holds NaN beforehand."""
     n = z.shape[0]
-    i = 0
+    i, j = next_run(valid, 0)
     while i < n:
-        if not valid[i]:
-            i += 1
-            continue
-        j = i
-        while j + 1 < n and valid[j + 1]:
-            j += 1
         if metric == 2:
             _dp_run(z, i, j, dx, z_factor, line)
         else:
             _vw_run(z, i, j, dx, z_factor, metric == 1, line)
-        i = j + 1
+        i, j = next_run(valid, j + 1)
     if metric == 0:
         scale = dx * z_factor
         for k in range(n):
