@@ -193,13 +193,13 @@ class RateCells(TerrainSketchAlgorithm):
                     band = dataset.GetRasterBand(1 + axis)
                     writer.write(band, ratings, *((first, 0) if axis else (0, first)))
 
-                # Parts of one tile's width: the writer encodes each while the next is rated,
-                # and every tile is written once.
+                # Parts of whole blocks (a GeoTIFF's tiles, another format's scanlines): the
+                # writer encodes each while the next is rated, and every block is written once.
                 rating.rate_dem(
                     dem, valid, metric, row_spacing=row_spacing, col_spacing=col_spacing,
                     z_factor=z_factor, progress=_progress(feedback, 0.0, 0, 2, 1),
                     kernel=kernel, threads=threads, rated=rated,
-                    part_profiles=dataset.GetRasterBand(1).GetBlockSize()[1])
+                    part_profiles=_part_profiles(dataset.GetRasterBand(1).GetBlockSize()))
                 # (less what the writer took, when it writes on this thread)
                 self._timing["rate"] += time.perf_counter() - clock - (
                     0.0 if threads > 1 else writer.busy_seconds - written)
@@ -577,6 +577,17 @@ def _strips(length, across, block):
         per_strip -= per_strip % block
     for first in range(0, length, per_strip):
         yield first, min(per_strip, length - first)
+
+
+def _part_profiles(block_size):
+    """(rows, columns) of the parts a DEM of one strip is rated and written in: whole blocks
+    of the output (block_size: GDAL's (x, y)), at least PART_PROFILES profiles where the
+    blocks are thinner (scanlines)."""
+    block_x, block_y = (max(1, int(v)) for v in block_size)
+    return (block_y * -(-PART_PROFILES // block_y), block_x * -(-PART_PROFILES // block_x))
+
+
+PART_PROFILES = 256
 
 
 def _progress(feedback, base, first, count, total):

@@ -142,8 +142,8 @@ def rate_dem(dem, valid=None, metric=AREA, row_spacing=1.0, col_spacing=1.0, z_f
     it is final, so that a caller can write it while the rest is rated: axis 0, the ratings
     of rows first, first + 1, ... (row_rating[first:...]); axis 1, of columns first, ...
     (col_rating[:, first:...]).  The compiled kernel rates part_profiles rows (then columns)
-    at a time (None: about chunk_cells cells); the NumPy kernel rates all at once, in
-    lockstep, and gives two parts, the rows and the columns.
+    at a time, a number or (rows, columns) (None: about chunk_cells cells); the NumPy kernel
+    rates all at once, in lockstep, and gives two parts, the rows and the columns.
     """
     dem, valid, row_spacing = _prepare(dem, valid, row_spacing, metric, z_factor)
     col_spacing = np.asarray(col_spacing, dtype=np.float64)
@@ -157,10 +157,12 @@ def rate_dem(dem, valid=None, metric=AREA, row_spacing=1.0, col_spacing=1.0, z_f
         row_rating, col_rating = np.empty(dem.shape), np.empty(dem.shape)
         # One C-ordered copy of a strided DEM (a view), shared by the rows and the columns.
         dem, valid = np.ascontiguousarray(dem), np.ascontiguousarray(valid)
+        part_rows, part_columns = np.broadcast_to(
+            np.array(part_profiles if part_profiles is not None else 0, dtype=int), (2,))
         tasks = _numba_row_tasks(dem, valid, row_spacing, metric, float(z_factor), row_rating,
-                                 chunk_cells, part_profiles, rated)
+                                 chunk_cells, int(part_rows) or None, rated)
         tasks += _numba_column_tasks(dem, valid, float(col_spacing), metric, float(z_factor),
-                                     col_rating, chunk_cells, part_profiles, rated)
+                                     col_rating, chunk_cells, int(part_columns) or None, rated)
         _numba_in_chunks(tasks, progress, threads)
         return row_rating, col_rating
     row_rating = np.full(dem.shape, np.nan)

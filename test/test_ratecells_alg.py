@@ -847,3 +847,24 @@ def test_strips_read_ahead_keep_the_layers_nodata_settings(write_dem, tmp_path, 
     want = rating.rate_dem(z.astype(float), valid, row_spacing=30.0, col_spacing=30.0)
     np.testing.assert_array_equal(row.view(np.int64), want[0].view(np.int64))
     np.testing.assert_array_equal(col.view(np.int64), want[1].view(np.int64))
+
+
+@pytest.mark.parametrize("threads", ["1", "2"])
+def test_other_formats_get_parts_of_their_own_blocks(run_alg, write_dem, tmp_path, monkeypatch,
+                                                     threads):
+    """A DEM of one strip is rated and written in parts of whole blocks of the output: an
+    Erdas Imagine file's 64 x 64 blocks, as a GeoTIFF's tiles; the ratings are the core's."""
+    monkeypatch.setenv(rating.THREADS_VARIABLE, threads)
+    assert rate_cells._part_profiles((64, 64)) == (256, 256)
+    assert rate_cells._part_profiles((300, 1)) == (256, 300)  # scanlines: all columns at once
+    z = terrain(300, 200, seed=13)
+    dem = write_dem(tmp_path / "dem.tif", z, (0, 30, 0, 0, 0, -30), 32611)
+    out = tmp_path / "r.img"
+    run_alg(dem, out)
+    ds = gdal.Open(str(out))
+    assert ds.GetDriver().ShortName == "HFA" and ds.GetRasterBand(1).GetBlockSize() == [64, 64]
+    row, col = (ds.GetRasterBand(i).ReadAsArray() for i in (1, 2))
+    ds = None
+    want = rating.rate_dem(z.astype(float), row_spacing=30.0, col_spacing=30.0)
+    np.testing.assert_array_equal(row.view(np.int64), want[0].view(np.int64))
+    np.testing.assert_array_equal(col.view(np.int64), want[1].view(np.int64))
