@@ -400,8 +400,9 @@ class RateCells(TerrainSketchAlgorithm):
 class _StripReader:
     """Reads the DEM's strips, the windows given, in order: in a thread of its own, one strip
     ahead of the caller (in_thread, with a clone of the layer's provider, so that no provider
-    is used by two threads), or when asked (next(window)).  A failed read is raised in the
-    caller's thread at next(); close() stops the thread."""
+    reads data for two threads; the layer itself is only asked for its size and extent), or
+    when asked (next(window)).  A failed read is raised in the caller's thread at next();
+    close() stops the thread."""
 
     def __init__(self, layer, band, windows, in_thread=True):
         self._layer, self._band = layer, band
