@@ -184,8 +184,10 @@ class RateCells(TerrainSketchAlgorithm):
                 clock = time.perf_counter()
                 dem, valid = dem_reading.read_band(layer, band)
                 self._timing["read"] += time.perf_counter() - clock
-                self._summarise(layer, band, dem, valid, info, z_factor, row_spacing,
-                                col_spacing, feedback)
+                summary = dem_reading.ValueSummary(layer, band, z_factor)
+                summary.add(dem, valid)
+                self._summarise(layer, band, summary, info, z_factor, row_spacing, col_spacing,
+                                feedback)
                 clock = time.perf_counter()
                 written = writer.busy_seconds
 
@@ -257,13 +259,10 @@ class RateCells(TerrainSketchAlgorithm):
     # one profile do not depend on any other profile, so the result is the same as rating the
     # whole DEM at once.
 
-    def _summarise(self, layer, band, dem, valid, info, z_factor, row_spacing, col_spacing,
-                   feedback, summary=None):
-        """The DEM's values (``dem``, or ``summary`` gathered strip by strip) checked and
-        warned about; refuses a DEM without elevations."""
-        if summary is None:
-            summary = dem_reading.ValueSummary(layer, band, z_factor)
-            summary.add(dem, valid)
+    def _summarise(self, layer, band, summary, info, z_factor, row_spacing, col_spacing,
+                   feedback):
+        """The DEM's values (a dem_reading.ValueSummary of all of it) checked and warned
+        about; refuses a DEM without elevations."""
         if summary.n_valid == 0:
             raise dem_reading.no_valid_elevations(band, layer)
         feedback.pushInfo(self.tr("{0} of {1} cells hold elevations.")
@@ -271,7 +270,6 @@ class RateCells(TerrainSketchAlgorithm):
         summary.warn(feedback)
         units_and_spacing.warn_about_relief(info, summary.relief(), z_factor, row_spacing,
                                             col_spacing, feedback)
-        return summary
 
     def _rate_rows(self, layer, band, dataset, info, row_spacing, col_spacing, metric,
                    z_factor, kernel, threads, writer, reader, feedback):
@@ -294,8 +292,8 @@ class RateCells(TerrainSketchAlgorithm):
             self._timing["rate"] += time.perf_counter() - clock
             del dem, valid  # rate_profiles gives NaN where the DEM has none
             writer.write(out_band, rated, 0, r0)
-        return self._summarise(layer, band, None, None, info, z_factor, row_spacing,
-                               col_spacing, feedback, summary)
+        self._summarise(layer, band, summary, info, z_factor, row_spacing, col_spacing,
+                        feedback)
 
     def _rate_columns(self, layer, band, dataset, col_spacing, metric, z_factor, kernel,
                       threads, writer, reader, feedback):

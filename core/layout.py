@@ -34,6 +34,7 @@ import heapq
 import numpy as np
 
 from .errors import Cancelled
+from .rating import grid_and_mask
 
 VISVALINGAM, DOUGLAS_PEUCKER = 0, 1
 _METHOD_NAMES = {"visvalingam": VISVALINGAM, "douglas-peucker": DOUGLAS_PEUCKER,
@@ -132,14 +133,7 @@ class Envelope:
 
 def view_grid(Y, valid=None):
     """(Y as float64, the valid mask: ``valid`` and finite), both (D, K), or ValueError."""
-    Y = np.asarray(Y, dtype=np.float64)
-    if Y.ndim != 2:
-        raise ValueError(f"expected a 2-D view grid, got {Y.ndim} dimensions")
-    finite = np.isfinite(Y)
-    valid = finite if valid is None else (np.asarray(valid, dtype=bool) & finite)
-    if valid.shape != Y.shape:
-        raise ValueError(f"valid mask of shape {valid.shape} does not match {Y.shape}")
-    return Y, valid
+    return grid_and_mask(Y, valid, "view grid")
 
 
 def visible_intervals(Y, valid=None, progress=None):

@@ -161,22 +161,26 @@ def _dp_run(z, x, lo, hi, out):
             top += 1
 
 
+@numba.njit(cache=True, inline="always")
+def _rate_line_at(row, x, ok, metric, line):
+    """Rate the runs of valid points (ok) of one profile at positions x into line."""
+    n = row.shape[0]
+    i, j = next_run(ok, 0)
+    while i < n:
+        if metric == 2:
+            _dp_run(row, x, i, j, line)
+        else:
+            _vw_run(row, x, i, j, metric == 1, line)
+        i, j = next_run(ok, j + 1)
+
+
 @numba.njit(cache=True, parallel=True)
 def rate_rows_at(z, x, valid, metric):
     """Ratings of every row of z at positions x (NaN where not valid)."""
     n_rows, n = z.shape
     out = np.full((n_rows, n), np.nan)
     for r in numba.prange(n_rows):
-        row = z[r]
-        line = out[r]
-        ok = valid[r]
-        i, j = next_run(ok, 0)
-        while i < n:
-            if metric == 2:
-                _dp_run(row, x, i, j, line)
-            else:
-                _vw_run(row, x, i, j, metric == 1, line)
-            i, j = next_run(ok, j + 1)
+        _rate_line_at(z[r], x, valid[r], metric, out[r])
     return out
 
 
@@ -185,15 +189,5 @@ def rate_columns_at_into(z, x, valid, metric, out, first, stop):
     """Columns first..stop-1 of z (profiles down the first axis, at positions x) rated into
     the same columns of out, read and written in place (strided): no transposed copies.  out
     holds NaN where not valid on entry; the runs of valid points are written."""
-    n = z.shape[0]
     for col in numba.prange(first, stop):
-        row = z[:, col]
-        line = out[:, col]
-        ok = valid[:, col]
-        i, j = next_run(ok, 0)
-        while i < n:
-            if metric == 2:
-                _dp_run(row, x, i, j, line)
-            else:
-                _vw_run(row, x, i, j, metric == 1, line)
-            i, j = next_run(ok, j + 1)
+        _rate_line_at(z[:, col], x, valid[:, col], metric, out[:, col])

@@ -194,17 +194,24 @@ def _threads(threads):
     return threads
 
 
-def _prepare(z, valid, spacing, metric, z_factor):
-    if metric not in METRICS:
-        raise ValueError(f"unknown metric {metric!r}; use 0 (area), 1 (distance) or 2 "
-                         "(Douglas-Peucker)")
+def grid_and_mask(z, valid=None, what="array"):
+    """(z as float64, the valid mask: ``valid`` and finite), both 2-D of one shape, or
+    ValueError (``what`` names z in the message)."""
     z = np.asarray(z, dtype=np.float64)
     if z.ndim != 2:
-        raise ValueError(f"expected a 2-D array, got {z.ndim} dimensions")
+        raise ValueError(f"expected a 2-D {what}, got {z.ndim} dimensions")
     finite = np.isfinite(z)
     valid = finite if valid is None else (np.asarray(valid, dtype=bool) & finite)
     if valid.shape != z.shape:
         raise ValueError(f"valid mask of shape {valid.shape} does not match {z.shape}")
+    return z, valid
+
+
+def _prepare(z, valid, spacing, metric, z_factor):
+    if metric not in METRICS:
+        raise ValueError(f"unknown metric {metric!r}; use 0 (area), 1 (distance) or 2 "
+                         "(Douglas-Peucker)")
+    z, valid = grid_and_mask(z, valid)
     spacing = np.broadcast_to(np.asarray(spacing, dtype=np.float64), (z.shape[0],))
     _check_spacing(spacing)
     if not (np.isfinite(z_factor) and z_factor > 0):
