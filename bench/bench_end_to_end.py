@@ -7,7 +7,9 @@ machine falls on all of them; wall time, and the process's CPU time where thread
       simplifying the same 2000 profiles (rows and columns) at one tolerance;
   E2. threads: ratecells and the kernels alone on one thread and on every core, and whether
       the ratings are the same bit for bit (1000 x 1000, and ratecells on 4000 x 4000 in
-      strips); "1 thread" is the whole run capped at one thread, writing included;
+      strips); "1 thread" is the whole run capped at one thread, writing included; and the
+      machine's ceiling: compiled loops that share nothing (one over an array in cache, one
+      of arithmetic only), the same work on one thread and then on every core at once;
   E3. output encodings of the ratings: write time, read time, size (docs/encoding.md);
   E4. sketch 1000 x 1000 from a cached rating, both GeoPackages written, against PyPI
       ``ridge_map`` drawing the same DEM's profiles to an SVG;
@@ -248,7 +250,12 @@ def e2_threads(ctx):
                     if what == "ratecells":
                         note += "; ratings bit-identical" if same else "; RATINGS DIFFER"
                 line(f"{what} {kernel}, {threads} thread(s)", wall, one, note, cpu=cpu)
-    if ctx["quick"] or cores < 2 or "numba" not in bench_rating.kernels():
+    if cores < 2 or "numba" not in bench_rating.kernels():
+        return
+    print(f"  the machine's ceiling, best of {repeat} in turn (no Terrain Sketch code):")
+    for name, speed_up in machine_ceiling(cores, repeat).items():
+        print(f"    {name:<58} speed-up {speed_up[0]:.2f}x, of medians {speed_up[1]:.2f}x")
+    if ctx["quick"]:
         return
     # A DEM of many strips: reading ahead, rating and writing overlap strip by strip.
     size = 4000
@@ -269,6 +276,54 @@ def e2_threads(ctx):
          cpu=best[cores][1])
     for path in (dem_big, out / "big_1.tif", out / f"big_{cores}.tif"):
         os.remove(path)
+
+
+def machine_ceiling(cores, repeat):
+    """{what: (speed-up of the best times, of the medians)} of ``cores`` threads at once over
+    one thread doing the same work in turn, on compiled loops that share nothing and release
+    the GIL: what spreading the rating over the cores can give here at most."""
+    import threading
+
+    import numba
+
+    @numba.njit(nogil=True)
+    def summing(a, rounds):  # reads an array that stays in the core's cache
+        total = 0.0
+        for _ in range(rounds):
+            for i in range(a.size):
+                total += a[i]
+        return total
+
+    @numba.njit(nogil=True)
+    def arithmetic(n):  # touches no memory at all
+        total = 0.0
+        for i in range(n):
+            total += (i % 7) * 0.5
+        return total
+
+    arrays = [np.ones(1 << 14) for _ in range(cores)]  # 128 KiB each
+    summing(arrays[0], 1), arithmetic(1)  # compiled outside the timing
+    works = {"a compiled loop summing 128 KiB (in the core's cache)":
+             [lambda a=a: summing(a, 3000) for a in arrays],
+             "a compiled loop of arithmetic only": [lambda: arithmetic(100_000_000)] * cores}
+
+    def at_once(fns):
+        threads = [threading.Thread(target=fn) for fn in fns]
+        wall = time.perf_counter()
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+        return time.perf_counter() - wall
+
+    result = {}
+    for name, fns in works.items():
+        one, every = [], []
+        for _ in range(repeat):
+            one.append(sum(at_once([fn]) for fn in fns))
+            every.append(at_once(fns))
+        result[name] = (min(one) / min(every), float(np.median(one) / np.median(every)))
+    return result
 
 
 def e3_encodings(ctx):
