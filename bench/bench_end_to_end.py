@@ -302,7 +302,8 @@ def machine_ceiling(cores, repeat):
         return total
 
     arrays = [np.ones(1 << 14) for _ in range(cores)]  # 128 KiB each
-    summing(arrays[0], 1), arithmetic(1)  # compiled outside the timing
+    summing(arrays[0], 1)  # compiled outside the timing
+    arithmetic(1)
     works = {"a compiled loop summing 128 KiB (in the core's cache)":
              [lambda a=a: summing(a, 3000) for a in arrays],
              "a compiled loop of arithmetic only": [lambda: arithmetic(100_000_000)] * cores}
