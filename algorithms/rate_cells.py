@@ -159,7 +159,7 @@ class RateCells(TerrainSketchAlgorithm):
         feedback.pushInfo(self.tr("Metric: {0}; z factor {1:g}.")
                           .format(METRIC_KEYS[metric], z_factor))
         kernel = rating_input.rating_kernel(feedback)
-        threads = rating_input.rating_threads(kernel, feedback)
+        threads = rating_input.rating_threads(feedback)
 
         cells = info.width * info.height
         problem = outputs.free_space_problem(self.OUTPUT, destination,
@@ -216,8 +216,8 @@ class RateCells(TerrainSketchAlgorithm):
                 try:
                     self._rate_rows(layer, band, dataset, info, row_spacing, col_spacing,
                                     metric, z_factor, kernel, threads, writer, reader, feedback)
-                    self._rate_columns(layer, band, dataset, col_spacing, metric, z_factor,
-                                       kernel, threads, writer, reader, feedback)
+                    self._rate_columns(dataset, col_spacing, metric, z_factor, kernel,
+                                       threads, writer, reader, feedback)
                 finally:
                     reader.close()
                     self._timing["read"] += reader.busy_seconds
@@ -295,8 +295,8 @@ class RateCells(TerrainSketchAlgorithm):
         self._summarise(layer, band, summary, info, z_factor, row_spacing, col_spacing,
                         feedback)
 
-    def _rate_columns(self, layer, band, dataset, col_spacing, metric, z_factor, kernel,
-                      threads, writer, reader, feedback):
+    def _rate_columns(self, dataset, col_spacing, metric, z_factor, kernel, threads, writer,
+                      reader, feedback):
         """Rate the columns into band 2, 50-100 % of the progress."""
         height, width = dataset.RasterYSize, dataset.RasterXSize
         out_band = dataset.GetRasterBand(2)

@@ -93,13 +93,13 @@ def _positive_int(value):
     return number if number > 0 else None
 
 
-def rating_threads(kernel, feedback):
+def rating_threads(feedback):
     """How many threads rate profiles at once, logged with where the number came from.
 
     $TERRAIN_SKETCH_THREADS if set; else QGIS's Processing setting "Max Threads"; else the
     default QGIS gives that setting, its global thread limit (QgsApplication.maxThreads(),
     Settings > Options > Rendering), unless that is "all"; else every core.  Never more than
-    the cores this process may use (nor, for numba, than its thread pool)."""
+    the cores this process may use."""
     from ..core import rating
 
     asked = os.environ.get(rating.THREADS_VARIABLE)
@@ -118,7 +118,7 @@ def rating_threads(kernel, feedback):
             source = tr("QGIS's thread limit")
         if threads is None:
             threads, source = rating.available_cores(), tr("every core")
-    running = rating.threads_that_run(kernel, threads)
+    running = rating.threads_that_run(threads)
     feedback.pushInfo(tr("Rating on {0} thread(s) of {1} core(s) ({2} asks for {3}).").format(
         running, rating.available_cores(), source, threads))
     return running

@@ -179,9 +179,9 @@ def rate_dem(dem, valid=None, metric=AREA, row_spacing=1.0, col_spacing=1.0, z_f
     return row_rating, col_rating
 
 
-def threads_that_run(kernel, threads):
-    """How many threads ``threads`` asked of ``kernel`` gives: no more than the cores this
-    process may use (either kernel runs its own threads)."""
+def threads_that_run(threads):
+    """How many threads asking for ``threads`` gives, with either kernel (each runs its own
+    threads): no more than the cores this process may use."""
     return max(1, min(int(threads), available_cores()))
 
 
@@ -582,7 +582,8 @@ def _visvalingam(z, valid, spacing, z_factor, use_distance, report):
     del cand
     # Two-level minimum: each block keeps its least key and the cell holding it (the lowest
     # on ties).  A step costs some 40 NumPy calls on arrays of one or two values a live
-    # profile, so it is the number of calls that counts more than their size.
+    # profile; its time follows the size of those arrays (values gathered and scattered all
+    # over the chunk's arrays), not the number of calls (docs/performance.md).
     block_keys = key.reshape(-1, block)
     block_min = block_keys.min(axis=1)
     block_at = np.arange(0, size, block) + block_keys.argmin(axis=1)

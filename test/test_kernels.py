@@ -189,9 +189,8 @@ def test_numpy_threads_are_used_and_cancelled(monkeypatch):
 
 def test_threads_that_run_are_capped():
     cores = rating.available_cores()
-    assert rating.threads_that_run("numpy", 1) == 1
-    assert rating.threads_that_run("numpy", 10 * cores) == cores
-    assert rating.threads_that_run("numba", 10 * cores) == cores
+    assert rating.threads_that_run(1) == 1
+    assert rating.threads_that_run(10 * cores) == cores
     with pytest.raises(ValueError, match="at least 1"):
         rating.rate_dem(np.zeros((3, 3)), threads=0)
 

@@ -837,7 +837,7 @@ def test_strips_read_ahead_keep_the_layers_nodata_settings(write_dem, tmp_path, 
                         lambda thread: (started.append(thread.name), real_start(thread))[1])
     processing.run(ALG, {"INPUT": layer, "BAND": 1, "METRIC": 0, "Z_FACTOR": 1.0,
                          "OUTPUT": str(out)})
-    assert ("terrain-sketch-reader" in started) == (rating.threads_that_run("numba", 2) > 1
+    assert ("terrain-sketch-reader" in started) == (rating.threads_that_run(2) > 1
                                                     and threads == "2")
     row, col = read_ratings(out)[:2]
     nodata = (z >= 0) & (z <= low)
