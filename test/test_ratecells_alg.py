@@ -7,6 +7,7 @@ import hashlib
 import math
 import os
 import subprocess
+import threading
 
 import numpy as np
 import pytest
@@ -698,25 +699,9 @@ class _Log:
         return Feedback()
 
 
-def thread_line(feedback):
-    return [line for line in feedback.lines if line.startswith("Rating on")]
-
-
-@pytest.mark.parametrize("kernel", ["numpy", "numba"])
-def test_threads_setting_and_identical_ratings(run_alg, write_dem, tmp_path, monkeypatch,
-                                               kernel):
-    """TERRAIN_SKETCH_THREADS caps the threads (the log says how many ran): on one thread
-    the ratings are also written on that thread, no writer thread is started; one thread and
-    every core write the same ratings bit for bit."""
-    import threading
-
-    if kernel == "numba":
-        pytest.importorskip("numba")
-    monkeypatch.setenv(rating.KERNEL_VARIABLE, kernel)
-    monkeypatch.setattr(rating, "MIN_PROFILES_PER_THREAD", 8)  # split even this small DEM
-    z = terrain(90, 70, seed=21)
-    z[10:14, 20] = -9999
-    dem = write_dem(tmp_path / "dem.tif", z, (0, 30, 0, 0, 0, -30), 32611, -9999)
+@pytest.fixture()
+def started_threads(monkeypatch):
+    """The names of the threads started during the test, in order."""
     started = []
     real_start = threading.Thread.start
 
@@ -725,11 +710,31 @@ def test_threads_setting_and_identical_ratings(run_alg, write_dem, tmp_path, mon
         return real_start(thread)
 
     monkeypatch.setattr(threading.Thread, "start", recording_start)
+    return started
+
+
+def thread_line(feedback):
+    return [line for line in feedback.lines if line.startswith("Rating on")]
+
+
+@pytest.mark.parametrize("kernel", ["numpy", "numba"])
+def test_threads_setting_and_identical_ratings(run_alg, write_dem, tmp_path, monkeypatch,
+                                               started_threads, kernel):
+    """TERRAIN_SKETCH_THREADS caps the threads (the log says how many ran): on one thread
+    the ratings are also written on that thread, no writer thread is started; one thread and
+    every core write the same ratings bit for bit."""
+    if kernel == "numba":
+        pytest.importorskip("numba")
+    monkeypatch.setenv(rating.KERNEL_VARIABLE, kernel)
+    monkeypatch.setattr(rating, "MIN_PROFILES_PER_THREAD", 8)  # split even this small DEM
+    z = terrain(90, 70, seed=21)
+    z[10:14, 20] = -9999
+    dem = write_dem(tmp_path / "dem.tif", z, (0, 30, 0, 0, 0, -30), 32611, -9999)
     written = {}
     for threads in ("1", "2"):
         monkeypatch.setenv(rating.THREADS_VARIABLE, threads)
         feedback = _Log()
-        started.clear()
+        started_threads.clear()
         run_alg(dem, tmp_path / f"r{threads}.tif", feedback=feedback)
         running = min(int(threads), rating.available_cores())
         assert thread_line(feedback) == [
@@ -737,9 +742,9 @@ def test_threads_setting_and_identical_ratings(run_alg, write_dem, tmp_path, mon
             f"({rating.THREADS_VARIABLE}={threads} asks for {threads})."]
         (timing,) = [line for line in feedback.lines if line.startswith("Read the DEM")]
         if running == 1:
-            assert started == [] and "on the same thread" in timing
+            assert started_threads == [] and "on the same thread" in timing
         else:
-            assert "terrain-sketch-writer" in started and "a thread of its own" in timing
+            assert "terrain-sketch-writer" in started_threads and "a thread of its own" in timing
         written[threads] = read_ratings(tmp_path / f"r{threads}.tif")[:2]
     for a, b in zip(written["1"], written["2"]):
         np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
@@ -811,7 +816,8 @@ def test_strips_and_tiles_of_very_long_profiles():
 
 @pytest.mark.parametrize("threads", ["1", "2"])
 def test_strips_read_ahead_keep_the_layers_nodata_settings(write_dem, tmp_path, monkeypatch,
-                                                           terrain_sketch_provider, threads):
+                                                           terrain_sketch_provider,
+                                                           started_threads, threads):
     """With more than one thread the strips are read ahead, in a thread of its own with a
     clone of the layer's provider: the layer's own nodata settings (a user nodata range, the
     source nodata value switched off) still apply, as on one thread."""
@@ -829,15 +835,9 @@ def test_strips_read_ahead_keep_the_layers_nodata_settings(write_dem, tmp_path, 
     low = int(np.percentile(z[z > 0], 10))
     layer.dataProvider().setUserNoDataValue(1, [QgsRasterRange(0, low)])
     out = tmp_path / f"r{threads}.tif"
-    import threading
-
-    started = []
-    real_start = threading.Thread.start
-    monkeypatch.setattr(threading.Thread, "start",
-                        lambda thread: (started.append(thread.name), real_start(thread))[1])
     processing.run(ALG, {"INPUT": layer, "BAND": 1, "METRIC": 0, "Z_FACTOR": 1.0,
                          "OUTPUT": str(out)})
-    assert ("terrain-sketch-reader" in started) == (rating.threads_that_run(2) > 1
+    assert ("terrain-sketch-reader" in started_threads) == (rating.threads_that_run(2) > 1
                                                     and threads == "2")
     row, col = read_ratings(out)[:2]
     nodata = (z >= 0) & (z <= low)
