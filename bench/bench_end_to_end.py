@@ -9,7 +9,8 @@ machine falls on all of them; wall time, and the process's CPU time where thread
       the ratings are the same bit for bit (1000 x 1000, and ratecells on 4000 x 4000 in
       strips); "1 thread" is the whole run capped at one thread, writing included; and the
       machine's ceiling: compiled loops that share nothing (one over an array in cache, one
-      of arithmetic only), the same work on one thread and then on every core at once;
+      of arithmetic only), the same work on one thread and then on every core at once, and
+      one-thread ratecells runs in separate processes, one after the other and all at once;
   E3. output encodings of the ratings: write time, read time, size (docs/encoding.md);
   E4. sketch 1000 x 1000 from a cached rating, both GeoPackages written, against PyPI
       ``ridge_map`` drawing the same DEM's profiles to an SVG;
@@ -255,6 +256,10 @@ def e2_threads(ctx):
     print(f"  the machine's ceiling, best of {repeat} in turn (no Terrain Sketch code):")
     for name, speed_up in machine_ceiling(cores, repeat).items():
         print(f"    {name:<58} speed-up {speed_up[0]:.2f}x, of medians {speed_up[1]:.2f}x")
+    speed_up = separate_processes(ctx["dem_1000"], out, cores, repeat)
+    print(f"    {'ratecells numba on one thread, ' + str(cores) + ' processes at once':<58} "
+          f"speed-up {speed_up[0]:.2f}x, of medians {speed_up[1]:.2f}x (no threads share "
+          f"a process)", flush=True)
     if ctx["quick"]:
         return
     # A DEM of many strips: reading ahead, rating and writing overlap strip by strip.
@@ -325,6 +330,63 @@ def machine_ceiling(cores, repeat):
             every.append(at_once(fns))
         result[name] = (min(one) / min(every), float(np.median(one) / np.median(every)))
     return result
+
+
+SEPARATE_CODE = """
+import json, os, sys, time
+sys.path.insert(0, {bench!r})
+import bench_end_to_end as b
+app, provider = b.start_qgis()
+parameters = b.ratecells_parameters({dem!r}, {out!r})
+env = dict(TERRAIN_SKETCH_KERNEL="numba", TERRAIN_SKETCH_THREADS="1")
+b.run_alg("terrainsketch:ratecells", parameters, env)  # loads the compiled kernel
+print("TS ready", flush=True)
+for _ in sys.stdin:
+    start = time.monotonic()
+    b.run_alg("terrainsketch:ratecells", parameters, env)
+    print("TS", json.dumps([start, time.monotonic()]), flush=True)
+os._exit(0)
+"""
+
+
+def separate_processes(dem, out, cores, repeat):
+    """(speed-up of the best times, of the medians) of ``cores`` one-thread ratecells runs of
+    ``dem``, each in a process of its own, all at once, over the same runs one after the
+    other: the ceiling of this very work on this machine, with nothing shared but the
+    machine (no GIL, no allocator, no GDAL cache).  Each process has started QGIS and run
+    once before the timing."""
+    processes = [subprocess.Popen(
+        [sys.executable, "-c", SEPARATE_CODE.format(bench=str(BENCH), dem=dem,
+                                                    out=str(Path(out) / f"separate_{i}.tif"))],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+        env=dict(os.environ, PYTHONWARNINGS="ignore")) for i in range(cores)]
+
+    def answer(process):
+        for text in process.stdout:
+            if text.startswith("TS "):
+                return text[3:].strip()
+        raise RuntimeError("a benchmark process of E2 ended early")
+
+    def run(chosen):  # (start, end) of each, on the system-wide monotonic clock
+        for process in chosen:
+            process.stdin.write("run\n")
+            process.stdin.flush()
+        return [json.loads(answer(process)) for process in chosen]
+
+    try:
+        for process in processes:
+            if answer(process) != "ready":
+                raise RuntimeError("a benchmark process of E2 did not start")
+        one, every = [], []
+        for _ in range(repeat):
+            one.append(sum(end - start for p in processes for start, end in run([p])))
+            times = run(processes)
+            every.append(max(end for _, end in times) - min(start for start, _ in times))
+    finally:
+        for process in processes:
+            process.kill()
+            process.communicate()  # and close its pipes
+    return min(one) / min(every), float(np.median(one) / np.median(every))
 
 
 def e3_encodings(ctx):
