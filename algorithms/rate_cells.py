@@ -211,13 +211,16 @@ class RateCells(TerrainSketchAlgorithm):
                     info.height, info.width, dataset.GetRasterBand(1).GetBlockSize()[1])]
                 windows += [(0, c0, info.height, n) for c0, n in _strips(
                     info.width, info.height, dataset.GetRasterBand(2).GetBlockSize()[0])]
-                # With more than one thread, the next strip is read while this one is rated.
+                # With more than one thread, the next strip is read while this one is rated,
+                # and the rating threads serve every strip.
                 reader = _StripReader(layer, band, windows, in_thread=threads > 1)
                 try:
-                    self._rate_rows(layer, band, dataset, info, row_spacing, col_spacing,
-                                    metric, z_factor, kernel, threads, writer, reader, feedback)
-                    self._rate_columns(dataset, col_spacing, metric, z_factor, kernel,
-                                       threads, writer, reader, feedback)
+                    with rating.thread_pool(threads) as pool:
+                        self._rate_rows(layer, band, dataset, info, row_spacing, col_spacing,
+                                        metric, z_factor, kernel, threads, pool, writer,
+                                        reader, feedback)
+                        self._rate_columns(dataset, col_spacing, metric, z_factor, kernel,
+                                           threads, pool, writer, reader, feedback)
                 finally:
                     reader.close()
                     self._timing["read"] += reader.busy_seconds
@@ -272,9 +275,9 @@ class RateCells(TerrainSketchAlgorithm):
                                             col_spacing, feedback)
 
     def _rate_rows(self, layer, band, dataset, info, row_spacing, col_spacing, metric,
-                   z_factor, kernel, threads, writer, reader, feedback):
+                   z_factor, kernel, threads, pool, writer, reader, feedback):
         """Rate the rows into band 1, 0-50 % of the progress, then check and warn about the
-        DEM's values (gathered on the way)."""
+        DEM's values (gathered on the way).  pool: the rating.thread_pool of ``threads``."""
         height, width = dataset.RasterYSize, dataset.RasterXSize
         out_band = dataset.GetRasterBand(1)
         row_spacing = np.broadcast_to(np.asarray(row_spacing, dtype=np.float64), (height,))
@@ -288,16 +291,16 @@ class RateCells(TerrainSketchAlgorithm):
             rated = rating.rate_profiles(
                 dem, valid, metric, spacing=row_spacing[r0:r0 + n], z_factor=z_factor,
                 progress=_progress(feedback, 0.0, r0, n, height), kernel=kernel,
-                threads=threads)
+                threads=threads, pool=pool)
             self._timing["rate"] += time.perf_counter() - clock
             del dem, valid  # rate_profiles gives NaN where the DEM has none
             writer.write(out_band, rated, 0, r0)
         self._summarise(layer, band, summary, info, z_factor, row_spacing, col_spacing,
                         feedback)
 
-    def _rate_columns(self, dataset, col_spacing, metric, z_factor, kernel, threads, writer,
-                      reader, feedback):
-        """Rate the columns into band 2, 50-100 % of the progress."""
+    def _rate_columns(self, dataset, col_spacing, metric, z_factor, kernel, threads, pool,
+                      writer, reader, feedback):
+        """Rate the columns into band 2, 50-100 % of the progress (pool as _rate_rows)."""
         height, width = dataset.RasterYSize, dataset.RasterXSize
         out_band = dataset.GetRasterBand(2)
         for c0, n in _strips(width, height, out_band.GetBlockSize()[0]):
@@ -308,7 +311,7 @@ class RateCells(TerrainSketchAlgorithm):
             rated = rating.rate_columns(
                 dem, valid, metric, spacing=col_spacing, z_factor=z_factor,
                 progress=_progress(feedback, 0.5, c0, n, width), kernel=kernel,
-                threads=threads)
+                threads=threads, pool=pool)
             self._timing["rate"] += time.perf_counter() - clock
             del dem, valid
             writer.write(out_band, rated, c0, 0)

@@ -28,6 +28,7 @@ area of exactly 0 leaves the old one in place, and the zero key puts the point n
 Areas are computed on cell indices and raw elevations and scaled afterwards (area metric), so
 ties stay exact on integer DEMs.
 """
+import contextlib
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor, wait
@@ -53,6 +54,7 @@ THREADS_VARIABLE = "TERRAIN_SKETCH_THREADS"
 # The NumPy kernel splits a chunk between threads only when each gets at least this many
 # profiles: below, the per-step overhead of a thread outweighs what it shares.
 MIN_PROFILES_PER_THREAD = 64
+THREAD_NAME = "terrain-sketch-rating"
 
 
 def available_cores():
@@ -85,7 +87,7 @@ def choose_kernel(kernel=None):
 
 
 def rate_profiles(z, valid=None, metric=AREA, spacing=1.0, z_factor=1.0, progress=None,
-                  chunk_cells=None, kernel=None, threads=None):
+                  chunk_cells=None, kernel=None, threads=None, pool=None):
     """Rate every cell of each row of ``z`` (shape (P, n)).
 
     valid: bool mask of the same shape (None: all finite cells); invalid cells split a row
@@ -94,23 +96,24 @@ def rate_profiles(z, valid=None, metric=AREA, spacing=1.0, z_factor=1.0, progres
     progress(fraction) is called now and then; returning False raises errors.Cancelled.
     kernel: "numpy", "numba" or None (see choose_kernel); both give identical ratings.
     threads: how many threads rate profiles at once (None: available_cores()); the ratings
-    are the same bit for bit whatever the number.
+    are the same bit for bit whatever the number.  pool: a thread_pool(threads)'s pool, for
+    calls in a row (None: threads started for this call alone).
     """
     z, valid, spacing = _prepare(z, valid, spacing, metric, z_factor)
     kernel, threads = choose_kernel(kernel), _threads(threads)
     if kernel == "numba":
         out = np.empty(z.shape)
         _numba_in_chunks(_numba_row_tasks(z, valid, spacing, metric, float(z_factor), out,
-                                          chunk_cells), progress, threads)
+                                          chunk_cells), progress, threads, pool)
         return out
     out = np.full(z.shape, np.nan)
     _rate_in_chunks([(z, valid, spacing, out)], metric, float(z_factor), progress, chunk_cells,
-                    threads)
+                    threads, pool)
     return out
 
 
 def rate_columns(z, valid=None, metric=AREA, spacing=1.0, z_factor=1.0, progress=None,
-                 chunk_cells=None, kernel=None, threads=None):
+                 chunk_cells=None, kernel=None, threads=None, pool=None):
     """Rate every cell of each column of ``z`` (shape (n, P)), profiles running from the first
     row to the last, ``spacing`` (one value) apart: rate_profiles(z.T, ...).T, without
     transposed copies of the grid in the compiled kernel.  Returns a C-contiguous array of
@@ -122,13 +125,40 @@ def rate_columns(z, valid=None, metric=AREA, spacing=1.0, z_factor=1.0, progress
     if kernel != "numba":
         return np.ascontiguousarray(rate_profiles(
             np.asarray(z).T, None if valid is None else np.asarray(valid).T, metric, spacing,
-            z_factor, progress, chunk_cells, kernel, threads).T)
+            z_factor, progress, chunk_cells, kernel, threads, pool).T)
     z, valid, _ = _prepare(z, valid, 1.0, metric, z_factor)
     _check_spacing(spacing)
     out = np.empty(z.shape)
     _numba_in_chunks(_numba_column_tasks(z, valid, float(spacing), metric, float(z_factor), out,
-                                         chunk_cells), progress, _threads(threads))
+                                         chunk_cells), progress, _threads(threads), pool)
     return out
+
+
+@contextlib.contextmanager
+def thread_pool(threads):
+    """Rating threads for several calls in a row: ``with thread_pool(n) as pool:``, then
+    ``pool=pool`` (and threads=n) in each rate_profiles and rate_columns call, so that a DEM
+    rated in strips starts its threads once, not once a strip (docs/performance.md).  The
+    pool is None for one thread: the calls then rate on the caller's thread."""
+    threads = _threads(threads)
+    if threads <= 1:
+        yield None
+        return
+    pool = ThreadPoolExecutor(threads, thread_name_prefix=THREAD_NAME)
+    try:
+        yield pool
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+@contextlib.contextmanager
+def _pool_for(pool, threads):
+    """``pool`` (a thread_pool's) as it is, else a pool of ``threads`` threads for one call."""
+    if pool is not None:
+        yield pool
+        return
+    with ThreadPoolExecutor(threads, thread_name_prefix=THREAD_NAME) as own:
+        yield own
 
 
 def rate_dem(dem, valid=None, metric=AREA, row_spacing=1.0, col_spacing=1.0, z_factor=1.0,
@@ -233,7 +263,7 @@ def _check_spacing(spacing):
         raise ValueError(f"spacing beyond {LARGEST_RATABLE:g} m cannot be rated")
 
 
-def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells, threads=1):
+def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells, threads=1, pool=None):
     """Rate the rows of each job (z, valid, spacing, out), a chunk of rows at a time, with
     the NumPy kernel.
 
@@ -291,7 +321,7 @@ def _rate_in_chunks(jobs, metric, z_factor, progress, chunk_cells, threads=1):
                 vc[row:row + stop - start, :n] = valid[start:stop]
                 sc[row:row + stop - start] = spacing[start:stop]
                 row += stop - start
-        rated = _numpy_rows(zc, vc, sc, z_factor, metric, report, threads)
+        rated = _numpy_rows(zc, vc, sc, z_factor, metric, report, threads, pool)
         row = 0
         for j, start, stop in pieces:
             out = jobs[j][3]
@@ -361,7 +391,7 @@ def _chunks(n_profiles, n, chunk_cells, part_profiles):
             for start in range(0, n_profiles, per_chunk)]
 
 
-def _numba_in_chunks(parts, progress, threads):
+def _numba_in_chunks(parts, progress, threads, pool=None):
     """Rate ``parts`` ((cells, pieces, finished) each) with the compiled kernel on
     ``threads`` threads.
 
@@ -371,7 +401,7 @@ def _numba_in_chunks(parts, progress, threads):
     progress reported, in this thread as each part is rated, in order.  The kernel releases
     the GIL; each profile is rated on its own, so the ratings are the same bit for bit on
     any number of threads.  A cancel (progress returning False) drops the pieces not yet
-    begun and waits for the others."""
+    begun and waits for the others.  pool: a thread_pool's (None: one for this call)."""
     total = max(1, sum(cells for cells, _, _ in parts))
     done = 0
 
@@ -389,7 +419,7 @@ def _numba_in_chunks(parts, progress, threads):
             done += cells
         report(1.0)
         return
-    with ThreadPoolExecutor(threads, thread_name_prefix="terrain-sketch-rating") as pool:
+    with _pool_for(pool, threads) as pool:
         queued = [[pool.submit(piece) for piece in pieces] for _, pieces, _ in parts]
         try:
             for (cells, pieces, finished), futures in zip(parts, queued):
@@ -400,19 +430,22 @@ def _numba_in_chunks(parts, progress, threads):
                     finished()
                 done += cells
         except BaseException:
-            for future in (future for futures in queued for future in futures):
+            every = [future for futures in queued for future in futures]
+            for future in every:
                 future.cancel()
+            wait(every)  # the pieces begun write into the caller's arrays: let them end
             raise
     report(1.0)
 
 
-def _numpy_rows(z, valid, spacing, z_factor, metric, report, threads):
+def _numpy_rows(z, valid, spacing, z_factor, metric, report, threads, pool=None):
     """The NumPy kernel on the rows of one chunk, split between ``threads`` threads.
 
     Each thread advances its own share of the profiles in lockstep; NumPy releases the GIL
     inside its loops, so the shares run at once.  Profiles do not depend on each other, so the
     ratings are those of one thread, bit for bit.  report(fraction) is called from this
-    thread only; when it raises (a cancel) the workers stop at their next step."""
+    thread only; when it raises (a cancel) the workers stop at their next step.  pool: a
+    thread_pool's (None: one for this call)."""
     def rate(rows, progress):
         if metric == DOUGLAS_PEUCKER:
             return _douglas_peucker(z[rows], valid[rows], spacing[rows], z_factor, progress)
@@ -434,7 +467,7 @@ def _numpy_rows(z, valid, spacing, z_factor, metric, report, threads):
                 raise Cancelled()
         return rate(slice(bounds[i], bounds[i + 1]), progress)
 
-    with ThreadPoolExecutor(parts, thread_name_prefix="terrain-sketch-rating") as pool:
+    with _pool_for(pool, parts) as pool:
         futures = [pool.submit(work, i) for i in range(parts)]
         try:
             pending = futures

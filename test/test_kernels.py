@@ -280,3 +280,58 @@ def test_numba_pieces_run_on_several_threads_and_a_cancel_stops_them(monkeypatch
     done = len(count)
     time.sleep(0.1)
     assert len(count) == done  # the pieces begun have ended: nothing runs on
+
+
+@pytest.mark.parametrize("kernel", ["numpy", "numba"])
+def test_a_thread_pool_serves_calls_in_a_row(kernel, monkeypatch):
+    """thread_pool(n) starts its threads once for many calls (a DEM rated in strips), gives
+    the ratings of one thread bit for bit, stays usable after a cancelled call (whose pieces
+    begun have ended by then), and ends its threads on exit; for one thread it is None."""
+    import threading
+    import time
+
+    from terrain_sketch.core import rating_numba
+
+    if rating.available_cores() < 2:
+        pytest.skip("one core: the rating runs on the caller's thread")
+    monkeypatch.setattr(rating, "MIN_PROFILES_PER_THREAD", 16)  # split these small strips
+    monkeypatch.setattr(rating, "PIECE_CELLS", 8 * 120)
+    started, running = [], []
+    real_start, real_rows = threading.Thread.start, rating_numba.rate_rows_into
+
+    def recording_start(thread):
+        started.append(thread.name)
+        return real_start(thread)
+
+    def slow_rows(*args):  # so that a cancel comes while pieces are queued
+        running.append(1)
+        time.sleep(0.002)
+        real_rows(*args)
+        running.pop()
+
+    monkeypatch.setattr(threading.Thread, "start", recording_start)
+    monkeypatch.setattr(rating_numba, "rate_rows_into", slow_rows)
+    rng = np.random.default_rng(77)
+    strips = [np.cumsum(rng.integers(-3, 4, (64, 120)), axis=1).astype(float) for _ in range(3)]
+    alone = [rating.rate_profiles(z, kernel=kernel, threads=1) for z in strips]
+    alone_columns = rating.rate_columns(strips[0], spacing=30.0, kernel=kernel, threads=1)
+    with rating.thread_pool(1) as pool:
+        assert pool is None
+    assert started == []
+    before = threading.active_count()
+    with rating.thread_pool(2) as pool:
+        for z, want in zip(strips, alone):
+            assert_bits_equal(rating.rate_profiles(z, kernel=kernel, threads=2, pool=pool),
+                              want)
+        assert_bits_equal(rating.rate_columns(strips[0], spacing=30.0, kernel=kernel,
+                                              threads=2, pool=pool), alone_columns)
+        calls = []
+        with pytest.raises(rating.Cancelled):
+            rating.rate_profiles(strips[1], kernel=kernel, threads=2, pool=pool,
+                                 progress=lambda fraction: calls.append(fraction) or
+                                 len(calls) < 2)
+        assert running == []  # nothing of the cancelled call runs on
+        assert_bits_equal(rating.rate_profiles(strips[2], kernel=kernel, threads=2, pool=pool),
+                          alone[2])
+    assert started == [f"{rating.THREAD_NAME}_0", f"{rating.THREAD_NAME}_1"]
+    assert threading.active_count() == before

@@ -183,7 +183,7 @@ def spy(monkeypatch):
     calls = []
 
     def fake_rate_profiles(z, valid=None, metric=0, spacing=1.0, z_factor=1.0, progress=None,
-                           chunk_cells=None, kernel=None, threads=None):
+                           chunk_cells=None, kernel=None, threads=None, pool=None):
         z = np.array(z, dtype=float)
         spacing = np.array(spacing, dtype=float)
         calls.append(dict(z=z, valid=np.array(valid), metric=metric, spacing=spacing,
@@ -194,7 +194,7 @@ def spy(monkeypatch):
         return np.where(valid, z * per_row[:, None], np.nan)
 
     def fake_rate_columns(z, valid=None, metric=0, spacing=1.0, z_factor=1.0, progress=None,
-                          chunk_cells=None, kernel=None, threads=None):
+                          chunk_cells=None, kernel=None, threads=None, pool=None):
         assert np.ndim(spacing) == 0
         return fake_rate_profiles(np.asarray(z).T, np.asarray(valid).T, metric, spacing,
                                   z_factor, progress, chunk_cells, kernel, threads).T
@@ -749,6 +749,36 @@ def test_threads_setting_and_identical_ratings(run_alg, write_dem, tmp_path, mon
     for a, b in zip(written["1"], written["2"]):
         np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
     check_output(tmp_path / "r2.tif", dem, 0, 1.0, 30.0, 30.0)
+
+
+@pytest.mark.parametrize("kernel", ["numpy", "numba"])
+def test_strips_share_their_rating_threads(run_alg, write_dem, tmp_path, monkeypatch,
+                                           started_threads, kernel):
+    """A DEM rated in strips starts its rating threads once for all the strips, not once a
+    strip, and writes the ratings of one thread bit for bit."""
+    if kernel == "numba":
+        pytest.importorskip("numba")
+    if rating.available_cores() < 2:
+        pytest.skip("one core: the rating runs on the algorithm's own thread")
+    monkeypatch.setenv(rating.KERNEL_VARIABLE, kernel)
+    monkeypatch.setattr(rate_cells, "STRIP_CELLS", 24 * 60)  # 24 rows or columns a strip
+    monkeypatch.setattr(rate_cells, "MIN_STRIP_PROFILES", 1)
+    monkeypatch.setattr(rating, "MIN_PROFILES_PER_THREAD", 8)  # split even these strips
+    monkeypatch.setattr(rating, "PIECE_CELLS", 8 * 60)
+    z = terrain(96, 60, seed=8)
+    dem = write_dem(tmp_path / "dem.tif", z, (0, 30, 0, 0, 0, -30), 32611)
+    written = {}
+    for threads in ("1", "2"):
+        monkeypatch.setenv(rating.THREADS_VARIABLE, threads)
+        started_threads.clear()
+        run_alg(dem, tmp_path / f"r{threads}.tif")
+        rating_threads = [name for name in started_threads
+                          if name.startswith(rating.THREAD_NAME)]
+        assert rating_threads == ([] if threads == "1" else
+                                  [f"{rating.THREAD_NAME}_0", f"{rating.THREAD_NAME}_1"])
+        written[threads] = read_ratings(tmp_path / f"r{threads}.tif")[:2]
+    for a, b in zip(written["1"], written["2"]):
+        np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
 
 
 def test_threads_from_qgis_settings(run_alg, write_dem, tmp_path, monkeypatch):
