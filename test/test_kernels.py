@@ -153,8 +153,10 @@ def test_threads_give_the_same_bits(kernel, metric, monkeypatch):
 
 
 def test_numpy_threads_are_used_and_cancelled(monkeypatch):
-    """The NumPy kernel really runs a chunk on several threads, and a cancel from the
-    progress callback (called in the caller's thread only) stops them all."""
+    """The NumPy kernel runs a chunk on several threads when each gets at least
+    MIN_PROFILES_PER_THREAD profiles (fewer, on the caller's thread: two threads would be
+    slower), and a cancel from the progress callback (called in the caller's thread only)
+    stops them all."""
     import threading
 
     seen = set()
@@ -165,7 +167,12 @@ def test_numpy_threads_are_used_and_cancelled(monkeypatch):
         return real(*args, **kwargs)
 
     monkeypatch.setattr(rating, "_visvalingam", spying)
-    z = np.random.default_rng(4).random((400, 300))
+    z = np.random.default_rng(4).random((400, 300))  # one chunk of 700 profiles
+    assert 700 < 2 * rating.MIN_PROFILES_PER_THREAD
+    rating.rate_dem(z, kernel="numpy", threads=2)
+    assert seen == {threading.get_ident()}
+    seen.clear()
+    monkeypatch.setattr(rating, "MIN_PROFILES_PER_THREAD", 64)
     callers = set()
 
     def progress(fraction):
