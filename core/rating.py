@@ -55,7 +55,7 @@ THREADS_VARIABLE = "TERRAIN_SKETCH_THREADS"
 # profiles.  Two threads hand the GIL to each other at each of the some 40 NumPy calls of a
 # step, so a thread must have enough profiles for each call to be worth it: a chunk of 256
 # profiles of 2000 cells took 2.1 times as long on two threads as on one, 1000 of 1000 cells
-# 1.2 times, 2000 of 1000 cells 0.74 times (docs/performance.md).
+# 1.2 times, 2000 of 1000 cells 0.73-0.88 times (docs/performance.md, "Threads").
 MIN_PROFILES_PER_THREAD = 1000
 THREAD_NAME = "terrain-sketch-rating"
 
@@ -142,7 +142,7 @@ def thread_pool(threads):
     """Rating threads for several calls in a row: ``with thread_pool(n) as pool:``, then
     ``pool=pool`` (and threads=n) in each rate_profiles and rate_columns call, so that a DEM
     rated in strips starts its threads once, not once a strip (docs/performance.md).  The
-    pool is None for one thread: the calls then rate on the caller's thread."""
+    pool is None for one thread: calls with threads=1 rate on the caller's thread."""
     threads = _threads(threads)
     if threads <= 1:
         yield None
@@ -151,7 +151,7 @@ def thread_pool(threads):
     try:
         yield pool
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        pool.shutdown(wait=True)  # each call has waited for its own pieces
 
 
 @contextlib.contextmanager

@@ -304,20 +304,26 @@ def test_a_thread_pool_serves_calls_in_a_row(kernel, monkeypatch):
     monkeypatch.setattr(rating, "MIN_PROFILES_PER_THREAD", 16)  # split these small strips
     monkeypatch.setattr(rating, "PIECE_CELLS", 8 * 120)
     started, running = [], []
-    real_start, real_rows = threading.Thread.start, rating_numba.rate_rows_into
+    real_start = threading.Thread.start
 
     def recording_start(thread):
         started.append(thread.name)
         return real_start(thread)
 
-    def slow_rows(*args):  # so that a cancel comes while pieces are queued
-        running.append(1)
-        time.sleep(0.002)
-        real_rows(*args)
-        running.pop()
+    def slowed(real, seconds):  # so that a cancel comes while pieces run or wait
+        def slow(*args):
+            running.append(1)
+            try:
+                time.sleep(seconds)
+                return real(*args)
+            finally:
+                running.pop()
+        return slow
 
     monkeypatch.setattr(threading.Thread, "start", recording_start)
-    monkeypatch.setattr(rating_numba, "rate_rows_into", slow_rows)
+    monkeypatch.setattr(rating_numba, "rate_rows_into",
+                        slowed(rating_numba.rate_rows_into, 0.002))
+    monkeypatch.setattr(rating, "_visvalingam", slowed(rating._visvalingam, 0.1))
     rng = np.random.default_rng(77)
     strips = [np.cumsum(rng.integers(-3, 4, (64, 120)), axis=1).astype(float) for _ in range(3)]
     alone = [rating.rate_profiles(z, kernel=kernel, threads=1) for z in strips]
@@ -340,5 +346,7 @@ def test_a_thread_pool_serves_calls_in_a_row(kernel, monkeypatch):
         assert running == []  # nothing of the cancelled call runs on
         assert_bits_equal(rating.rate_profiles(strips[2], kernel=kernel, threads=2, pool=pool),
                           alone[2])
-    assert started == [f"{rating.THREAD_NAME}_0", f"{rating.THREAD_NAME}_1"]
+    # One pool's threads (a second starts only when the first is busy), each started once.
+    assert started and len(set(started)) == len(started)
+    assert set(started) <= {f"{rating.THREAD_NAME}_0", f"{rating.THREAD_NAME}_1"}
     assert threading.active_count() == before

@@ -774,8 +774,13 @@ def test_strips_share_their_rating_threads(run_alg, write_dem, tmp_path, monkeyp
         run_alg(dem, tmp_path / f"r{threads}.tif")
         rating_threads = [name for name in started_threads
                           if name.startswith(rating.THREAD_NAME)]
-        assert rating_threads == ([] if threads == "1" else
-                                  [f"{rating.THREAD_NAME}_0", f"{rating.THREAD_NAME}_1"])
+        # One pool's threads, each started once (a second starts only when the first is busy;
+        # a pool a strip would start a "_0" for each strip).
+        if threads == "1":
+            assert rating_threads == []
+        else:
+            assert rating_threads and len(set(rating_threads)) == len(rating_threads)
+            assert set(rating_threads) <= {f"{rating.THREAD_NAME}_0", f"{rating.THREAD_NAME}_1"}
         written[threads] = read_ratings(tmp_path / f"r{threads}.tif")[:2]
     for a, b in zip(written["1"], written["2"]):
         np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
