@@ -349,33 +349,52 @@ os._exit(0)
 """
 
 
-def separate_processes(dem, out, cores, repeat):
+def separate_processes(dem, out, cores, repeat, deadline=900.0):
     """(speed-up of the best times, of the medians) of ``cores`` one-thread ratecells runs of
     ``dem``, each in a process of its own, all at once, over the same runs one after the
     other: the ceiling of this very work on this machine, with nothing shared but the
     machine (no GIL, no allocator, no GDAL cache).  Each process has started QGIS and run
-    once before the timing."""
-    processes = [subprocess.Popen(
-        [sys.executable, "-c", SEPARATE_CODE.format(bench=str(BENCH), dem=dem,
-                                                    out=str(Path(out) / f"separate_{i}.tif"))],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-        env=dict(os.environ, PYTHONWARNINGS="ignore")) for i in range(cores)]
+    once before the timing.  After ``deadline`` seconds the processes are killed and the
+    section fails with what they printed last."""
+    import threading
 
-    def answer(process):
+    processes, logs, late = [], [], threading.Event()
+
+    def answer(process, log):
         for text in process.stdout:
             if text.startswith("TS "):
                 return text[3:].strip()
-        raise RuntimeError("a benchmark process of E2 ended early")
+        log.seek(0)
+        why = f"killed after {deadline:.0f} s" if late.is_set() else "ended early"
+        raise RuntimeError(f"a benchmark process of E2 {why}: {log.read()[-800:]}")
 
     def run(chosen):  # (start, end) of each, on the system-wide monotonic clock
         for process in chosen:
             process.stdin.write("run\n")
             process.stdin.flush()
-        return [json.loads(answer(process)) for process in chosen]
+        return [json.loads(answer(process, logs[processes.index(process)]))
+                for process in chosen]
 
-    try:
+    def kill_all():
         for process in processes:
-            if answer(process) != "ready":
+            process.kill()
+
+    def too_late():
+        late.set()
+        kill_all()
+
+    watchdog = threading.Timer(deadline, too_late)
+    watchdog.start()
+    try:
+        for i in range(cores):
+            logs.append(tempfile.TemporaryFile("w+"))
+            processes.append(subprocess.Popen(
+                [sys.executable, "-c", SEPARATE_CODE.format(
+                    bench=str(BENCH), dem=dem, out=str(Path(out) / f"separate_{i}.tif"))],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=logs[-1], text=True,
+                env=dict(os.environ, PYTHONWARNINGS="ignore")))
+        for process, log in zip(processes, logs):
+            if answer(process, log) != "ready":
                 raise RuntimeError("a benchmark process of E2 did not start")
         one, every = [], []
         for _ in range(repeat):
@@ -383,9 +402,12 @@ def separate_processes(dem, out, cores, repeat):
             times = run(processes)
             every.append(max(end for _, end in times) - min(start for start, _ in times))
     finally:
+        watchdog.cancel()
+        kill_all()
         for process in processes:
-            process.kill()
             process.communicate()  # and close its pipes
+        for log in logs:
+            log.close()
     return min(one) / min(every), float(np.median(one) / np.median(every))
 
 
