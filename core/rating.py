@@ -52,7 +52,7 @@ LARGEST_RATABLE = 1e100
 KERNEL_VARIABLE = "TERRAIN_SKETCH_KERNEL"
 THREADS_VARIABLE = "TERRAIN_SKETCH_THREADS"
 # The NumPy kernel splits a chunk between threads only when each gets at least this many
-# profiles.  Two threads hand the GIL to each other at each of the some 40 NumPy calls of a
+# profiles.  Two threads hand the GIL to each other at each of the 40 or so NumPy calls of a
 # step, so a thread must have enough profiles for each call to be worth it: a chunk of 256
 # profiles of 2000 cells took 2.1 times as long on two threads as on one, 1000 of 1000 cells
 # 1.2 times, 2000 of 1000 cells 0.73-0.88 times (docs/performance.md, "Threads").
