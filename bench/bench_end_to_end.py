@@ -328,8 +328,13 @@ def machine_ceiling(cores, repeat):
         for _ in range(repeat):
             one.append(sum(at_once([fn]) for fn in fns))
             every.append(at_once(fns))
-        result[name] = (min(one) / min(every), float(np.median(one) / np.median(every)))
+        result[name] = _speed_up(one, every)
     return result
+
+
+def _speed_up(one, every):
+    """(of the best times, of the medians) of times ``one`` over times ``every``."""
+    return min(one) / min(every), float(np.median(one) / np.median(every))
 
 
 SEPARATE_CODE = """
@@ -360,20 +365,19 @@ def separate_processes(dem, out, cores, repeat, deadline=900.0):
 
     processes, logs, late = [], [], threading.Event()
 
-    def answer(process, log):
-        for text in process.stdout:
+    def answer(i):  # the next line process i prints for this benchmark
+        for text in processes[i].stdout:
             if text.startswith("TS "):
                 return text[3:].strip()
-        log.seek(0)
+        logs[i].seek(0)
         why = f"killed after {deadline:.0f} s" if late.is_set() else "ended early"
-        raise RuntimeError(f"a benchmark process of E2 {why}: {log.read()[-800:]}")
+        raise RuntimeError(f"a benchmark process of E2 {why}: {logs[i].read()[-800:]}")
 
     def run(chosen):  # (start, end) of each, on the system-wide monotonic clock
-        for process in chosen:
-            process.stdin.write("run\n")
-            process.stdin.flush()
-        return [json.loads(answer(process, logs[processes.index(process)]))
-                for process in chosen]
+        for i in chosen:
+            processes[i].stdin.write("run\n")
+            processes[i].stdin.flush()
+        return [json.loads(answer(i)) for i in chosen]
 
     def kill_all():
         for process in processes:
@@ -393,13 +397,13 @@ def separate_processes(dem, out, cores, repeat, deadline=900.0):
                     bench=str(BENCH), dem=dem, out=str(Path(out) / f"separate_{i}.tif"))],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=logs[-1], text=True,
                 env=dict(os.environ, PYTHONWARNINGS="ignore")))
-        for process, log in zip(processes, logs):
-            if answer(process, log) != "ready":
+        for i in range(cores):
+            if answer(i) != "ready":
                 raise RuntimeError("a benchmark process of E2 did not start")
         one, every = [], []
         for _ in range(repeat):
-            one.append(sum(end - start for p in processes for start, end in run([p])))
-            times = run(processes)
+            one.append(sum(end - start for i in range(cores) for start, end in run([i])))
+            times = run(range(cores))
             every.append(max(end for _, end in times) - min(start for start, _ in times))
     finally:
         watchdog.cancel()
@@ -408,7 +412,7 @@ def separate_processes(dem, out, cores, repeat, deadline=900.0):
             process.communicate()  # and close its pipes
         for log in logs:
             log.close()
-    return min(one) / min(every), float(np.median(one) / np.median(every))
+    return _speed_up(one, every)
 
 
 def e3_encodings(ctx):

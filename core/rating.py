@@ -156,11 +156,12 @@ def thread_pool(threads):
 
 @contextlib.contextmanager
 def _pool_for(pool, threads):
-    """``pool`` (a thread_pool's) as it is, else a pool of ``threads`` threads for one call."""
+    """``pool`` (a thread_pool's) as it is, else a thread_pool of ``threads`` (more than one)
+    for one call."""
     if pool is not None:
         yield pool
         return
-    with ThreadPoolExecutor(threads, thread_name_prefix=THREAD_NAME) as own:
+    with thread_pool(threads) as own:
         yield own
 
 
