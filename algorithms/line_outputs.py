@@ -5,6 +5,7 @@ appended to a staged GeoPackage in bulk (geopackage_bulk), or to any other sink 
 QgsFeatures made from that geometry: no Python object per feature where a GeoPackage is
 written.
 """
+import math
 import sqlite3
 
 import numpy as np
@@ -36,6 +37,25 @@ def write_all(jobs, fields, feedback):
 
     for k, job in enumerate(jobs):
         write_lines(*job, fields, progress_of(k))
+
+
+def write_table(table, names, unrated, strokes_output, layout_output, fields, feedback):
+    """Write the strokes of ``table`` (a core StrokeTable): one feature per stroke (its map
+    vertices) to strokes_output and one per visible part (the layout) to layout_output, each
+    a (sink, output name), attributes the table's columns ``names`` in the order of
+    ``fields``; max_rating is NULL for strokes of type ``unrated`` (the horizon, the skyline:
+    they have no rating) and where it is NaN.  Raises errors.Cancelled on a cancel."""
+    columns = []
+    for name in names:
+        if name == "max_rating":
+            values = np.where(table.stroke_type == unrated, np.nan, table.max_rating).tolist()
+            columns.append([None if math.isnan(v) else v for v in values])
+        else:
+            columns.append(getattr(table, name).tolist())
+    rows = list(zip(*columns))
+    write_all([(*strokes_output, rows, table.xyz, table.offsets),
+               (*layout_output, [rows[j] for j in table.part_stroke.tolist()], table.layout,
+                table.part_offsets)], fields, feedback)
 
 
 def line_arrays(lines, dims):

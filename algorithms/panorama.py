@@ -387,19 +387,11 @@ class Panorama(TerrainSketchAlgorithm):
             raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_LAYOUT))
         # Stored with the layout when the outputs are committed (none on cancel or error).
         view_record_store.attach(self, self.OUTPUT_LAYOUT, record, context, feedback)
-        skyline = table.stroke_type == panorama.SKYLINE
-        max_rating = np.where(skyline, np.nan, table.max_rating)
-        columns = [table.stroke_type.tolist(), table.profile.tolist(), table.first_cell.tolist(),
-                   table.last_cell.tolist(), table.n_cells.tolist(), table.n_core.tolist(),
-                   [None if math.isnan(v) else v for v in max_rating.tolist()],
-                   table.distance.tolist()]
-        if cueing != style_variants.DEPTH_OFF:
-            columns.append(table.depth.tolist())
-        rows = list(zip(*columns))
-        line_outputs.write_all(
-            [(sink, self.OUTPUT_STROKES, rows, table.xyz, table.offsets),
-             (layout_sink, self.OUTPUT_LAYOUT, [rows[j] for j in table.part_stroke.tolist()],
-              table.layout, table.part_offsets)], fields, feedback)
+        names = ["stroke_type", "profile", "first_cell", "last_cell", "n_cells", "n_core",
+                 "max_rating", "distance"] + (["depth"] if cueing != style_variants.DEPTH_OFF
+                                              else [])
+        line_outputs.write_table(table, names, panorama.SKYLINE, (sink, self.OUTPUT_STROKES),
+                                 (layout_sink, self.OUTPUT_LAYOUT), fields, feedback)
         self.check_cancelled(feedback)
         self._dest_ids = [strokes_id, layout_id]
         return time.perf_counter() - wall, time.process_time() - cpu

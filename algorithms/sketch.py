@@ -6,8 +6,8 @@ styled line layers: the strokes on the map and the layout drawing.  Nothing is w
 everything is computed, so a cancelled run leaves no output behind.
 """
 import math
-import operator
 
+import numpy as np
 from qgis.core import (
     QgsField,
     QgsFields,
@@ -283,19 +283,11 @@ class Sketch(TerrainSketchAlgorithm):
     # batches of QgsFeatures made from that geometry.
 
     def _write_features(self, sink, layout_sink, fields, result, with_depth, feedback):
-        strokes = result.strokes
         names = ["stroke_type", "profile", "first_cell", "last_cell", "n_cells", "n_core",
                  "max_rating"] + (["depth"] if with_depth else [])
-        rows = list(map(operator.attrgetter(*names), strokes))
-        for j, stroke in enumerate(strokes):
-            if stroke.stroke_type == sketch.HORIZON:
-                rows[j] = rows[j][:6] + (None,) + rows[j][7:]  # no rating (NULL)
-        parts = [(j, part) for j, s in enumerate(strokes) for part in s.layout_parts]
-        jobs = [(sink, self.OUTPUT_STROKES, rows,
-                 *line_outputs.line_arrays([s.map_xyz for s in strokes], 3)),
-                (layout_sink, self.OUTPUT_LAYOUT, [rows[j] for j, _ in parts],
-                 *line_outputs.line_arrays([part for _, part in parts], 2))]
-        line_outputs.write_all(jobs, fields, feedback)
+        line_outputs.write_table(result.table, names, sketch.HORIZON,
+                                 (sink, self.OUTPUT_STROKES),
+                                 (layout_sink, self.OUTPUT_LAYOUT), fields, feedback)
         self.check_cancelled(feedback)
 
     def postProcessAlgorithm(self, context, feedback):  # noqa: N802
@@ -357,7 +349,7 @@ class Sketch(TerrainSketchAlgorithm):
                         s.stroke_type, s.tolerance,
                         self.tr("Raise the share") if params.tolerance_mode == sketch.SHARE
                         else self.tr("Lower"), key))
-        if not any(stroke.stroke_type != sketch.HORIZON for stroke in result.strokes):
+        if not np.any(result.table.stroke_type != sketch.HORIZON):
             feedback.pushWarning(self.tr(
                 "The sketch has no strokes (at most the horizon): the outputs are valid but "
                 "empty of strokes."))

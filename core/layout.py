@@ -335,6 +335,17 @@ def simplify_polyline(points, tolerance, method=VISVALINGAM, x_scale=1.0):
     return pts[simplify_indices(pts, tolerance, method, x_scale)]
 
 
+def simplify_parts(points, offsets, tolerance, method=VISVALINGAM):
+    """Each polyline points[offsets[i]:offsets[i + 1]] simplified (simplify_polyline; none
+    when tolerance <= 0): (points, offsets) of the simplified polylines, in the same order."""
+    if tolerance <= 0 or len(offsets) < 2:
+        return points, offsets
+    parts = [simplify_polyline(points[a:b], tolerance, method)
+             for a, b in zip(offsets[:-1].tolist(), offsets[1:].tolist())]
+    lengths = np.fromiter((len(part) for part in parts), dtype=np.int64, count=len(parts))
+    return np.concatenate(parts), np.concatenate(([0], np.cumsum(lengths)))
+
+
 def simplify_indices(points, tolerance, method=VISVALINGAM, x_scale=1.0):
     """Sorted indices of the vertices ``simplify_polyline`` keeps."""
     pts = np.asarray(points, dtype=np.float64)

@@ -656,74 +656,19 @@ class PanoramaStroke(sketch.Stroke):
 
 
 @dataclass
-class StrokeTable:
-    """Strokes as columns (a panorama has a hundred thousand of them): stroke s has the
-    attributes [s], its ground vertices xyz[offsets[s]:offsets[s + 1]] (x, y in the DEM's CRS,
-    true elevation) and the layout parts p with part_stroke[p] == s, each
-    layout[part_offsets[p]:part_offsets[p + 1]] (X, Y)."""
-    stroke_type: np.ndarray  # object array of str
-    profile: np.ndarray
-    first_cell: np.ndarray
-    last_cell: np.ndarray
-    n_cells: np.ndarray
-    n_core: np.ndarray
-    max_rating: np.ndarray
-    depth: np.ndarray
-    distance: np.ndarray
-    xyz: np.ndarray
-    offsets: np.ndarray
-    layout: np.ndarray
-    part_offsets: np.ndarray
-    part_stroke: np.ndarray
+class StrokeTable(sketch.StrokeTable):
+    """A panorama's strokes as columns (it has a hundred thousand of them): those of
+    sketch.StrokeTable, x, y in the DEM's CRS and true elevations, and each stroke's
+    distance."""
+    distance: np.ndarray = None  # r of each stroke's ring, metres
 
-    COLUMNS = ("stroke_type", "profile", "first_cell", "last_cell", "n_cells", "n_core",
-               "max_rating", "depth", "distance")
+    COLUMNS = sketch.StrokeTable.COLUMNS + ("distance",)
+    FLOAT_COLUMNS = sketch.StrokeTable.FLOAT_COLUMNS + ("distance",)
 
-    @classmethod
-    def empty(cls):
-        i = np.zeros(0, dtype=np.int64)
-        f = np.zeros(0)
-        return cls(np.zeros(0, dtype=object), i, i, i, i, i, f, f, f, np.zeros((0, 3)),
-                   np.zeros(1, dtype=np.int64), np.zeros((0, 2)), np.zeros(1, dtype=np.int64), i)
-
-    @classmethod
-    def concatenate(cls, tables):
-        tables = [t for t in tables if len(t)]
-        if not tables:
-            return cls.empty()
-        columns = {c: np.concatenate([getattr(t, c) for t in tables]) for c in cls.COLUMNS}
-        strokes_before = np.cumsum([0] + [len(t) for t in tables])
-        vertices_before = np.cumsum([0] + [t.xyz.shape[0] for t in tables])
-        points_before = np.cumsum([0] + [t.layout.shape[0] for t in tables])
-        offsets = np.concatenate([[0]] + [t.offsets[1:] + v for t, v in
-                                          zip(tables, vertices_before)])
-        part_offsets = np.concatenate([[0]] + [t.part_offsets[1:] + v for t, v in
-                                               zip(tables, points_before)])
-        part_stroke = np.concatenate([t.part_stroke + s for t, s in zip(tables, strokes_before)])
-        return cls(xyz=np.concatenate([t.xyz for t in tables]), offsets=offsets,
-                   layout=np.concatenate([t.layout for t in tables]), part_offsets=part_offsets,
-                   part_stroke=part_stroke, **columns)
-
-    def __len__(self):
-        return int(self.profile.size)
-
-    def parts_of(self):
-        """first[s]: stroke s owns parts first[s]:first[s + 1] (parts come in stroke order)."""
-        return np.searchsorted(self.part_stroke, np.arange(len(self) + 1))
-
-    def strokes(self):
-        """The strokes as :class:`PanoramaStroke` objects (for scripts and tests)."""
-        first = self.parts_of()
-        out = []
-        for s in range(len(self)):
-            parts = [self.layout[self.part_offsets[p]:self.part_offsets[p + 1]]
-                     for p in range(first[s], first[s + 1])]
-            out.append(PanoramaStroke(
-                str(self.stroke_type[s]), int(self.profile[s]), int(self.first_cell[s]),
-                int(self.last_cell[s]), int(self.n_cells[s]), int(self.n_core[s]),
-                float(self.max_rating[s]), self.xyz[self.offsets[s]:self.offsets[s + 1]],
-                parts, float(self.depth[s]), float(self.distance[s])))
-        return out
+    @staticmethod
+    def _stroke(s, values, xyz, parts):
+        *columns, distance = values
+        return PanoramaStroke(*columns[:7], xyz, parts, columns[7], distance)
 
 
 @dataclass
@@ -916,20 +861,15 @@ def _simplified(view, points, offsets, params):
     """Layout (X, Y) of visible_pieces_many's (u, alpha) points, simplified when asked:
     (points, offsets)."""
     xy = np.column_stack((view.layout_x(points[:, 0]), view.layout_y(points[:, 1])))
-    if params.simplify_tolerance <= 0 or offsets.size < 2:
-        return xy, offsets
-    parts = [layout.simplify_polyline(xy[offsets[p]:offsets[p + 1]], params.simplify_tolerance,
-                                      params.simplify_method) for p in range(offsets.size - 1)]
-    lengths = np.array([part.shape[0] for part in parts], dtype=np.int64)
-    return np.concatenate(parts), np.concatenate(([0], np.cumsum(lengths)))
+    return layout.simplify_parts(xy, offsets, params.simplify_tolerance, params.simplify_method)
 
 
 def _table(name, profile, first, last, n_cells, n_core, max_rating, view, depth, xyz, offsets,
            points, part_offsets, part_stroke, params):
     layout_xy, part_offsets = _simplified(view, points, part_offsets, params)
     return StrokeTable(np.full(profile.size, name, dtype=object), profile, first, last, n_cells,
-                       n_core, np.asarray(max_rating, dtype=np.float64), depth[profile],
-                       view.r[profile], xyz, offsets, layout_xy, part_offsets, part_stroke)
+                       n_core, np.asarray(max_rating, dtype=np.float64), depth[profile], xyz,
+                       offsets, layout_xy, part_offsets, part_stroke, distance=view.r[profile])
 
 
 def _strokes_of_type(name, found, view, t0, t1, params, depth):

@@ -3,6 +3,7 @@
 The Processing algorithm reads the rasters, fills a :class:`Grid` and :class:`SketchParams`
 and writes the features this module returns; everything here is plain NumPy.
 """
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -80,11 +81,116 @@ class TypeStats:
 
 
 @dataclass
+class StrokeTable:
+    """Strokes as columns, as the outputs are written (a sketch has tens of thousands of
+    them): stroke s has the attributes [s], its map vertices xyz[offsets[s]:offsets[s + 1]]
+    (x, y in the DEM's CRS, elevation) and the layout parts p with part_stroke[p] == s, each
+    layout[part_offsets[p]:part_offsets[p + 1]] (X, Y); parts come in stroke order."""
+    stroke_type: np.ndarray  # object array of str
+    profile: np.ndarray
+    first_cell: np.ndarray
+    last_cell: np.ndarray
+    n_cells: np.ndarray
+    n_core: np.ndarray
+    max_rating: np.ndarray
+    depth: np.ndarray
+    xyz: np.ndarray
+    offsets: np.ndarray
+    layout: np.ndarray
+    part_offsets: np.ndarray
+    part_stroke: np.ndarray
+
+    COLUMNS = ("stroke_type", "profile", "first_cell", "last_cell", "n_cells", "n_core",
+               "max_rating", "depth")
+    FLOAT_COLUMNS = ("max_rating", "depth")
+
+    @classmethod
+    def empty(cls):
+        columns = {c: np.zeros(0, dtype=object if c == "stroke_type" else
+                               np.float64 if c in cls.FLOAT_COLUMNS else np.int64)
+                   for c in cls.COLUMNS}
+        return cls(xyz=np.zeros((0, 3)), offsets=np.zeros(1, dtype=np.int64),
+                   layout=np.zeros((0, 2)), part_offsets=np.zeros(1, dtype=np.int64),
+                   part_stroke=np.zeros(0, dtype=np.int64), **columns)
+
+    @classmethod
+    def concatenate(cls, tables):
+        """One table of the strokes of ``tables``, in order."""
+        tables = [t for t in tables if len(t)]
+        if not tables:
+            return cls.empty()
+        columns = {c: np.concatenate([getattr(t, c) for t in tables]) for c in cls.COLUMNS}
+        strokes_before = np.cumsum([0] + [len(t) for t in tables])
+        vertices_before = np.cumsum([0] + [t.xyz.shape[0] for t in tables])
+        points_before = np.cumsum([0] + [t.layout.shape[0] for t in tables])
+        offsets = np.concatenate([[0]] + [t.offsets[1:] + v for t, v in
+                                          zip(tables, vertices_before)])
+        part_offsets = np.concatenate([[0]] + [t.part_offsets[1:] + v for t, v in
+                                               zip(tables, points_before)])
+        part_stroke = np.concatenate([t.part_stroke + s for t, s in zip(tables, strokes_before)])
+        return cls(xyz=np.concatenate([t.xyz for t in tables]), offsets=offsets,
+                   layout=np.concatenate([t.layout for t in tables]), part_offsets=part_offsets,
+                   part_stroke=part_stroke, **columns)
+
+    @classmethod
+    def of_strokes(cls, strokes):
+        """The table of Stroke objects (the few made one by one: a rotated grid's horizon)."""
+        if not strokes:
+            return cls.empty()
+        columns = {c: np.array([getattr(s, c) for s in strokes],
+                               dtype=object if c == "stroke_type" else
+                               np.float64 if c in cls.FLOAT_COLUMNS else np.int64)
+                   for c in cls.COLUMNS}
+        parts = [(j, part) for j, s in enumerate(strokes) for part in s.layout_parts]
+        return cls(xyz=np.concatenate([s.map_xyz for s in strokes]),
+                   offsets=_offsets([len(s.map_xyz) for s in strokes]),
+                   layout=(np.concatenate([part for _, part in parts]) if parts
+                           else np.zeros((0, 2))),
+                   part_offsets=_offsets([len(part) for _, part in parts]),
+                   part_stroke=np.array([j for j, _ in parts], dtype=np.int64), **columns)
+
+    def __len__(self):
+        return int(self.profile.size)
+
+    def parts_of(self):
+        """first[s]: stroke s owns parts first[s]:first[s + 1]."""
+        return np.searchsorted(self.part_stroke, np.arange(len(self) + 1))
+
+    def strokes(self):
+        """The strokes as :class:`Stroke` objects (for scripts, tests and the few callers
+        that take them one by one)."""
+        first = self.parts_of().tolist()
+        part_offsets = self.part_offsets.tolist()
+        offsets = self.offsets.tolist()
+        columns = [getattr(self, c).tolist() for c in self.COLUMNS]
+        return [self._stroke(s, values, self.xyz[offsets[s]:offsets[s + 1]],
+                             [self.layout[part_offsets[p]:part_offsets[p + 1]]
+                              for p in range(first[s], first[s + 1])])
+                for s, values in enumerate(zip(*columns))]
+
+    @staticmethod
+    def _stroke(s, values, xyz, parts):
+        stroke_type, profile, first_cell, last_cell, n_cells, n_core, max_rating, depth_ = values
+        return Stroke(stroke_type, profile, first_cell, last_cell, n_cells, n_core, max_rating,
+                      xyz, parts, depth_)
+
+
+def _offsets(lengths):
+    return np.concatenate(([0], np.cumsum(lengths))).astype(np.int64)
+
+
+@dataclass
 class SketchResult:
-    strokes: list = field(default_factory=list)
+    """A sketch: its strokes (``table``; ``strokes`` as objects, made when first asked),
+    the statistics of each type, and the layout's separation and lowest elevation."""
+    table: StrokeTable = field(default_factory=StrokeTable.empty)
     stats: list = field(default_factory=list)
     separation: float = 0.0
     z_min: float = 0.0
+
+    @functools.cached_property
+    def strokes(self):
+        return self.table.strokes()
 
 
 def resolve_tolerances(orthogonal, parallel, params):
@@ -319,21 +425,21 @@ class SketchView:
         """The SketchResult of ``params`` (as ``sketch`` returns it); progress(fraction)
         returning False cancels."""
         self._check(params)
-        result = SketchResult(separation=self.separation, z_min=self.z_min)
+        stats, tables = [], []
         for i, name in enumerate(corecells.TYPES):
-            stats = self.type_stats(i, params)
-            result.stats.append(stats)
-            if stats.drawn:
-                result.strokes.extend(self._strokes(name, self.type_geometry(i, params),
-                                                    params))
+            stats.append(self.type_stats(i, params))
+            if stats[-1].drawn:
+                tables.append(self._table(name, self.type_geometry(i, params), params))
                 _report(progress, (i + 1) * 0.15 / (1.0 - VIEW_SHARE))
         if params.horizon:
             if self.edge is not None:
-                result.strokes.extend(self._edge_horizon(params))
+                tables.append(StrokeTable.of_strokes(self._edge_horizon(params)))
             else:
                 horizon = self.horizon_geometry()
                 if horizon is not None:
-                    result.strokes.extend(self._strokes(HORIZON, horizon, params))
+                    tables.append(self._table(HORIZON, horizon, params))
+        result = SketchResult(StrokeTable.concatenate(tables), stats, self.separation,
+                              self.z_min)
         _report(progress, 1.0)
         return result
 
@@ -365,38 +471,24 @@ class SketchView:
 
     @staticmethod
     def _lines(name, points, offsets, n_strokes, params):
-        if params.simplify_tolerance > 0:
-            parts = [layout.simplify_polyline(points[a:b], params.simplify_tolerance,
-                                              params.simplify_method)
-                     for a, b in zip(offsets[:-1], offsets[1:])]
-            lengths = [len(p) for p in parts]
-            points = np.concatenate(parts) if parts else np.zeros((0, 2))
-            offsets = np.concatenate(([0], np.cumsum(lengths))).astype(np.int64)
+        points, offsets = layout.simplify_parts(points, offsets, params.simplify_tolerance,
+                                                params.simplify_method)
         return LayoutLines(name, points, offsets, int(n_strokes))
 
-    def _strokes(self, name, geometry, params):
-        """Stroke objects of one type from its TypeGeometry."""
+    def _table(self, name, geometry, params):
+        """The StrokeTable of one type (or the horizon) from its TypeGeometry."""
         found, offsets = geometry.found, geometry.offsets
-        profile, first, last = found["profile"], found["first_cell"], found["last_cell"]
-        owner = np.repeat(np.arange(first.size), np.diff(offsets))
-        xyz = _map_xyz(self.grid, self.view, profile[owner], geometry.u, geometry.z)
-        points, piece_offsets = geometry.points, geometry.piece_offsets
-        # Pieces come in stroke order: stroke j owns pieces piece_first[j]:piece_first[j + 1].
-        piece_first = np.searchsorted(geometry.piece_stroke, np.arange(first.size + 1))
-        simplify = params.simplify_tolerance > 0
-        depth_of = self.profile_depth
-        out = []
-        for j in range(first.size):
-            parts = [points[piece_offsets[p]:piece_offsets[p + 1]]
-                     for p in range(piece_first[j], piece_first[j + 1])]
-            if simplify:
-                parts = [layout.simplify_polyline(part, params.simplify_tolerance,
-                                                  params.simplify_method) for part in parts]
-            out.append(Stroke(name, int(profile[j]), int(first[j]), int(last[j]),
-                              int(found["n_cells"][j]), int(found["n_core"][j]),
-                              float(found["max_rating"][j]), xyz[offsets[j]:offsets[j + 1]],
-                              parts, float(depth_of[profile[j]])))
-        return out
+        profile = found["profile"]
+        owner = np.repeat(np.arange(profile.size), np.diff(offsets))
+        points, part_offsets = layout.simplify_parts(
+            geometry.points, geometry.piece_offsets, params.simplify_tolerance,
+            params.simplify_method)
+        return StrokeTable(
+            np.full(profile.size, name, dtype=object), profile, found["first_cell"],
+            found["last_cell"], found["n_cells"], found["n_core"],
+            np.asarray(found["max_rating"], dtype=np.float64), self.profile_depth[profile],
+            _map_xyz(self.grid, self.view, profile[owner], geometry.u, geometry.z), offsets,
+            points, part_offsets, geometry.piece_stroke)
 
 
 def _map_xyz(grid, view, d, u, z):

@@ -275,6 +275,52 @@ def test_batched_geometry_equals_stroke_by_stroke():
             assert i == j and np.array_equal(p, q)
 
 
+@pytest.mark.parametrize("view", [views.SOUTH, views.WEST])
+@pytest.mark.parametrize("simplify", [0.0, 2.0])
+def test_each_stroke_of_the_table_keeps_its_own_geometry(view, simplify):
+    """The sketch keeps its strokes as columns (StrokeTable), all types in one.  Stroke by
+    stroke, they must carry their own vertices and visible parts, as the one-stroke
+    functions make them, and their type's depth; the objects give back the same table."""
+    from terrain_sketch.core import layout
+    rng = np.random.default_rng(5)
+    z = np.cumsum(rng.normal(0, 5, (30, 40)), axis=1) + rng.normal(0, 3, (30, 40))
+    z[rng.random(z.shape) < 0.05] = np.nan
+    row, col = rating.rate_dem(z, row_spacing=10.0, col_spacing=10.0)
+    params = sketch.SketchParams(view=view, tolerance_mode=sketch.SHARE,
+                                 tolerances=(8.0, 6.0, 6.0, 8.0), simplify_tolerance=simplify)
+    grid = grid_for(z, 10.0)
+    stage = sketch.SketchView(grid, row, col, params)
+    result = stage.result(params)
+    kinds = [s.stroke_type for s in result.strokes]
+    assert set(kinds) == set(corecells.TYPES) | {sketch.HORIZON}
+    assert kinds == sorted(kinds, key=(list(corecells.TYPES) + [sketch.HORIZON]).index)
+    zv = views.to_view(z, view)
+    for s in result.strokes:
+        u, h = strokes.stroke_vertices(zv, s.profile, s.first_cell, s.last_cell)
+        if s.stroke_type == sketch.HORIZON:  # from the first to the last cell centre
+            u = np.arange(s.first_cell, s.last_cell + 1) + 0.5
+            h = zv[s.profile, s.first_cell:s.last_cell + 1]
+        assert np.array_equal(s.map_xyz[:, 2], h)
+        expected = [layout.simplify_polyline(
+            np.column_stack((stage.x0 + p[:, 0] * stage.along, p[:, 1])), simplify)
+            if simplify else np.column_stack((stage.x0 + p[:, 0] * stage.along, p[:, 1]))
+            for p in layout.visible_pieces(stage.drawn_y, stage.t0, stage.t1, s.profile, u[0],
+                                           u[-1])]
+        assert len(s.layout_parts) == len(expected)
+        assert all(np.array_equal(a, b) for a, b in zip(s.layout_parts, expected))
+        assert s.depth == stage.profile_depth[s.profile]
+    again = sketch.StrokeTable.of_strokes(result.strokes)
+    for name in sketch.StrokeTable.COLUMNS + ("xyz", "offsets", "layout", "part_offsets",
+                                              "part_stroke"):
+        assert np.array_equal(getattr(again, name), getattr(result.table, name)), name
+    twice = sketch.StrokeTable.concatenate([result.table, sketch.StrokeTable.empty(),
+                                            result.table])
+    assert [(s.stroke_type, s.profile, s.first_cell) for s in twice.strokes()] == \
+        [(s.stroke_type, s.profile, s.first_cell) for s in result.strokes] * 2
+    assert all(np.array_equal(a, b) for s, t in zip(twice.strokes(), result.strokes * 2)
+               for a, b in zip(s.layout_parts + [s.map_xyz], t.layout_parts + [t.map_xyz]))
+
+
 def test_horizon_is_the_farthest_profile_with_elevations():
     """A nodata collar leaves the grid's last rows empty: the horizon is the farthest row
     that has elevations, from the south row 1 here (row 0, the northern edge, is empty)."""
