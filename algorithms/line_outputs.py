@@ -39,14 +39,14 @@ def write_all(jobs, fields, feedback):
         write_lines(*job, fields, progress_of(k))
 
 
-def write_table(table, names, unrated, strokes_output, layout_output, fields, feedback):
+def write_table(table, unrated, strokes_output, layout_output, fields, feedback):
     """Write the strokes of ``table`` (a core StrokeTable): one feature per stroke (its map
     vertices) to strokes_output and one per visible part (the layout) to layout_output, each
-    a (sink, output name), attributes the table's columns ``names`` in the order of
-    ``fields``; max_rating is NULL for strokes of type ``unrated`` (the horizon, the skyline:
-    they have no rating) and where it is NaN.  Raises errors.Cancelled on a cancel."""
+    a (sink, output name).  Each of ``fields`` is the table's column of its name; max_rating
+    is NULL for strokes of type ``unrated`` (the horizon, the skyline: they have no rating)
+    and where it is NaN.  Raises errors.Cancelled on a cancel."""
     columns = []
-    for name in names:
+    for name in fields.names():
         if name == "max_rating":
             values = np.where(table.stroke_type == unrated, np.nan, table.max_rating).tolist()
             columns.append([None if math.isnan(v) else v for v in values])
@@ -56,15 +56,6 @@ def write_table(table, names, unrated, strokes_output, layout_output, fields, fe
     write_all([(*strokes_output, rows, table.xyz, table.offsets),
                (*layout_output, [rows[j] for j in table.part_stroke.tolist()], table.layout,
                 table.part_offsets)], fields, feedback)
-
-
-def line_arrays(lines, dims):
-    """All vertices of ``lines`` (arrays of shape (n, >= dims)) and the offsets of each line."""
-    counts = np.fromiter((len(line) for line in lines), dtype=np.int64, count=len(lines))
-    offsets = np.concatenate(([0], np.cumsum(counts)))
-    coords = (np.concatenate([np.asarray(line, dtype=np.float64)[:, :dims] for line in lines])
-              if lines else np.zeros((0, dims)))
-    return coords, offsets
 
 
 def _staged_geopackage(target):

@@ -354,7 +354,7 @@ class Panorama(TerrainSketchAlgorithm):
             layout_crs=layout_crs.toWkt() if layout_crs.isValid() else "",
             layout_crs_authid=layout_crs.authid() if layout_crs.isValid() else "")
         wall, cpu = self._write(parameters, context, steps, fields, result.table, dem_crs,
-                                layout_crs, cueing, record)
+                                layout_crs, record)
         result.times["writing"] = (wall, cpu)
         self.stage_times = dict(result.times)
         steps.pushInfo(self.tr("Stage times (wall clock, s): {0}.").format(", ".join(
@@ -369,8 +369,7 @@ class Panorama(TerrainSketchAlgorithm):
                 outputs["{0}_{1}".format(stat, key)] = value
         return outputs
 
-    def _write(self, parameters, context, feedback, fields, table, dem_crs, layout_crs, cueing,
-               record):
+    def _write(self, parameters, context, feedback, fields, table, dem_crs, layout_crs, record):
         """Both outputs, written as arrays (line_outputs), the layout with its view record;
         (wall, cpu) seconds."""
         import time
@@ -387,10 +386,7 @@ class Panorama(TerrainSketchAlgorithm):
             raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_LAYOUT))
         # Stored with the layout when the outputs are committed (none on cancel or error).
         view_record_store.attach(self, self.OUTPUT_LAYOUT, record, context, feedback)
-        names = ["stroke_type", "profile", "first_cell", "last_cell", "n_cells", "n_core",
-                 "max_rating", "distance"] + (["depth"] if cueing != style_variants.DEPTH_OFF
-                                              else [])
-        line_outputs.write_table(table, names, panorama.SKYLINE, (sink, self.OUTPUT_STROKES),
+        line_outputs.write_table(table, panorama.SKYLINE, (sink, self.OUTPUT_STROKES),
                                  (layout_sink, self.OUTPUT_LAYOUT), fields, feedback)
         self.check_cancelled(feedback)
         self._dest_ids = [strokes_id, layout_id]

@@ -263,8 +263,7 @@ class Sketch(TerrainSketchAlgorithm):
         view_record_store.attach(self, self.OUTPUT_LAYOUT, view_record_store.sketch_record(
             dem_layer, band, z_factor, dem, valid, grid, layout_crs, params, result, rotated),
             context, feedback)
-        self._write_features(sink, layout_sink, fields, result,
-                             cueing != style_variants.DEPTH_OFF, steps)
+        self._write_features(sink, layout_sink, fields, result, steps)
         self._dest_ids = [strokes_id, layout_id]
 
         outputs = {self.OUTPUT_STROKES: strokes_id, self.OUTPUT_LAYOUT: layout_id}
@@ -282,10 +281,8 @@ class Sketch(TerrainSketchAlgorithm):
     # appended to a staged GeoPackage in bulk (geopackage_bulk), or to any other sink in
     # batches of QgsFeatures made from that geometry.
 
-    def _write_features(self, sink, layout_sink, fields, result, with_depth, feedback):
-        names = ["stroke_type", "profile", "first_cell", "last_cell", "n_cells", "n_core",
-                 "max_rating"] + (["depth"] if with_depth else [])
-        line_outputs.write_table(result.table, names, sketch.HORIZON,
+    def _write_features(self, sink, layout_sink, fields, result, feedback):
+        line_outputs.write_table(result.table, sketch.HORIZON,
                                  (sink, self.OUTPUT_STROKES),
                                  (layout_sink, self.OUTPUT_LAYOUT), fields, feedback)
         self.check_cancelled(feedback)

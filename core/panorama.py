@@ -655,20 +655,22 @@ class PanoramaStroke(sketch.Stroke):
     distance: float = 0.0  # r of its ring, metres
 
 
-@dataclass
+@dataclass(eq=False)
 class StrokeTable(sketch.StrokeTable):
     """A panorama's strokes as columns (it has a hundred thousand of them): those of
     sketch.StrokeTable, x, y in the DEM's CRS and true elevations, and each stroke's
     distance."""
-    distance: np.ndarray = None  # r of each stroke's ring, metres
+    # r of each stroke's ring, metres: always given (by keyword); the default only lets the
+    # field follow the base's.
+    distance: np.ndarray = None
 
     COLUMNS = sketch.StrokeTable.COLUMNS + ("distance",)
     FLOAT_COLUMNS = sketch.StrokeTable.FLOAT_COLUMNS + ("distance",)
+    STROKE = PanoramaStroke
 
-    @staticmethod
-    def _stroke(s, values, xyz, parts):
-        *columns, distance = values
-        return PanoramaStroke(*columns[:7], xyz, parts, columns[7], distance)
+    def __post_init__(self):
+        if self.distance is None:
+            raise TypeError("a panorama's StrokeTable needs the distance of each stroke")
 
 
 @dataclass

@@ -80,7 +80,7 @@ class TypeStats:
     n_stroke_cells: int
 
 
-@dataclass
+@dataclass(eq=False)
 class StrokeTable:
     """Strokes as columns, as the outputs are written (a sketch has tens of thousands of
     them): stroke s has the attributes [s], its map vertices xyz[offsets[s]:offsets[s + 1]]
@@ -103,12 +103,16 @@ class StrokeTable:
     COLUMNS = ("stroke_type", "profile", "first_cell", "last_cell", "n_cells", "n_core",
                "max_rating", "depth")
     FLOAT_COLUMNS = ("max_rating", "depth")
+    STROKE = Stroke  # what strokes() makes of each row: the columns, then the geometry
+
+    @classmethod
+    def _dtype(cls, column):
+        return object if column == "stroke_type" else \
+            np.float64 if column in cls.FLOAT_COLUMNS else np.int64
 
     @classmethod
     def empty(cls):
-        columns = {c: np.zeros(0, dtype=object if c == "stroke_type" else
-                               np.float64 if c in cls.FLOAT_COLUMNS else np.int64)
-                   for c in cls.COLUMNS}
+        columns = {c: np.zeros(0, dtype=cls._dtype(c)) for c in cls.COLUMNS}
         return cls(xyz=np.zeros((0, 3)), offsets=np.zeros(1, dtype=np.int64),
                    layout=np.zeros((0, 2)), part_offsets=np.zeros(1, dtype=np.int64),
                    part_stroke=np.zeros(0, dtype=np.int64), **columns)
@@ -137,9 +141,7 @@ class StrokeTable:
         """The table of Stroke objects (the few made one by one: a rotated grid's horizon)."""
         if not strokes:
             return cls.empty()
-        columns = {c: np.array([getattr(s, c) for s in strokes],
-                               dtype=object if c == "stroke_type" else
-                               np.float64 if c in cls.FLOAT_COLUMNS else np.int64)
+        columns = {c: np.array([getattr(s, c) for s in strokes], dtype=cls._dtype(c))
                    for c in cls.COLUMNS}
         parts = [(j, part) for j, s in enumerate(strokes) for part in s.layout_parts]
         return cls(xyz=np.concatenate([s.map_xyz for s in strokes]),
@@ -157,22 +159,17 @@ class StrokeTable:
         return np.searchsorted(self.part_stroke, np.arange(len(self) + 1))
 
     def strokes(self):
-        """The strokes as :class:`Stroke` objects (for scripts, tests and the few callers
-        that take them one by one)."""
+        """The strokes as STROKE objects, plain Python values in their fields (for scripts,
+        tests and the few callers that take them one by one)."""
         first = self.parts_of().tolist()
         part_offsets = self.part_offsets.tolist()
         offsets = self.offsets.tolist()
         columns = [getattr(self, c).tolist() for c in self.COLUMNS]
-        return [self._stroke(s, values, self.xyz[offsets[s]:offsets[s + 1]],
-                             [self.layout[part_offsets[p]:part_offsets[p + 1]]
-                              for p in range(first[s], first[s + 1])])
+        # Stroke's fields: the first seven columns, the geometry, then the other columns.
+        return [self.STROKE(*values[:7], self.xyz[offsets[s]:offsets[s + 1]],
+                            [self.layout[part_offsets[p]:part_offsets[p + 1]]
+                             for p in range(first[s], first[s + 1])], *values[7:])
                 for s, values in enumerate(zip(*columns))]
-
-    @staticmethod
-    def _stroke(s, values, xyz, parts):
-        stroke_type, profile, first_cell, last_cell, n_cells, n_core, max_rating, depth_ = values
-        return Stroke(stroke_type, profile, first_cell, last_cell, n_cells, n_core, max_rating,
-                      xyz, parts, depth_)
 
 
 def _offsets(lengths):
@@ -190,6 +187,8 @@ class SketchResult:
 
     @functools.cached_property
     def strokes(self):
+        """The table's strokes as Stroke objects, made once.  The outputs are written from
+        ``table``: changing this list changes nothing written."""
         return self.table.strokes()
 
 
@@ -445,8 +444,8 @@ class SketchView:
 
     def layout_lines(self, params):
         """What a preview draws: a LayoutLines per drawn type (in the thesis's order), then the
-        horizon, as ``result`` would give their layout parts but without making Stroke
-        objects (simplified only when params ask for it)."""
+        horizon, the layout parts ``result`` would give, without the strokes' map vertices
+        and attributes (simplified only when params ask for it)."""
         self._check(params)
         out = []
         for i, name in enumerate(corecells.TYPES):
@@ -456,12 +455,8 @@ class SketchView:
                                        geometry.found["profile"].size, params))
         if params.horizon:
             if self.edge is not None:
-                parts = [p for s in self._edge_horizon(params) for p in s.layout_parts]
-                lengths = [len(p) for p in parts]
-                out.append(LayoutLines(
-                    HORIZON, np.concatenate(parts) if parts else np.zeros((0, 2)),
-                    np.concatenate(([0], np.cumsum(lengths))).astype(np.int64),
-                    len(self._edge_horizon(params))))
+                edge = StrokeTable.of_strokes(self._edge_horizon(params))
+                out.append(LayoutLines(HORIZON, edge.layout, edge.part_offsets, len(edge)))
             else:
                 horizon = self.horizon_geometry()
                 if horizon is not None:
@@ -484,11 +479,13 @@ class SketchView:
             geometry.points, geometry.piece_offsets, params.simplify_tolerance,
             params.simplify_method)
         return StrokeTable(
-            np.full(profile.size, name, dtype=object), profile, found["first_cell"],
-            found["last_cell"], found["n_cells"], found["n_core"],
-            np.asarray(found["max_rating"], dtype=np.float64), self.profile_depth[profile],
-            _map_xyz(self.grid, self.view, profile[owner], geometry.u, geometry.z), offsets,
-            points, part_offsets, geometry.piece_stroke)
+            stroke_type=np.full(profile.size, name, dtype=object),
+            **{c: found[c] for c in ("profile", "first_cell", "last_cell", "n_cells", "n_core")},
+            max_rating=np.asarray(found["max_rating"], dtype=np.float64),
+            depth=self.profile_depth[profile],
+            xyz=_map_xyz(self.grid, self.view, profile[owner], geometry.u, geometry.z),
+            offsets=offsets, layout=points, part_offsets=part_offsets,
+            part_stroke=geometry.piece_stroke)
 
 
 def _map_xyz(grid, view, d, u, z):

@@ -300,7 +300,9 @@ def test_each_stroke_of_the_table_keeps_its_own_geometry(view, simplify):
         if s.stroke_type == sketch.HORIZON:  # from the first to the last cell centre
             u = np.arange(s.first_cell, s.last_cell + 1) + 0.5
             h = zv[s.profile, s.first_cell:s.last_cell + 1]
-        assert np.array_equal(s.map_xyz[:, 2], h)
+        assert np.array_equal(s.map_xyz, sketch._map_xyz(grid, view, np.full(u.size, s.profile),
+                                                         u, h))
+        assert type(s.profile) is int and type(s.max_rating) is float
         expected = [layout.simplify_polyline(
             np.column_stack((stage.x0 + p[:, 0] * stage.along, p[:, 1])), simplify)
             if simplify else np.column_stack((stage.x0 + p[:, 0] * stage.along, p[:, 1]))
@@ -309,6 +311,10 @@ def test_each_stroke_of_the_table_keeps_its_own_geometry(view, simplify):
         assert len(s.layout_parts) == len(expected)
         assert all(np.array_equal(a, b) for a, b in zip(s.layout_parts, expected))
         assert s.depth == stage.profile_depth[s.profile]
+    for i, name in enumerate(corecells.TYPES):  # each type's attributes, as found
+        found, mine = stage.type_geometry(i, params).found, result.table.stroke_type == name
+        for column in ("profile", "first_cell", "last_cell", "n_cells", "n_core", "max_rating"):
+            assert np.array_equal(getattr(result.table, column)[mine], found[column]), column
     again = sketch.StrokeTable.of_strokes(result.strokes)
     for name in sketch.StrokeTable.COLUMNS + ("xyz", "offsets", "layout", "part_offsets",
                                               "part_stroke"):
