@@ -722,13 +722,12 @@ def _make_folders(folder):
 # ---------------------------------------------------------------------------- the two kinds
 
 
-def _frame_layer(layout_crs, cueing, renderer_for, strokes):
+def _frame_layer(layout_crs, cueing, renderer_for, table):
     fields = stroke_fields()
-    with_depth = cueing != style_variants.DEPTH_OFF
-    if with_depth:
+    if cueing != style_variants.DEPTH_OFF:
         style_variants.add_depth_field(fields)
     layer = frames.layout_layer(layout_crs, fields)
-    frames.add_strokes(layer, strokes, with_depth, sketch.HORIZON)
+    frames.add_strokes(layer, table, sketch.HORIZON)
     styles.apply_style(layer, renderer_for)
     return layer
 
@@ -771,7 +770,7 @@ class TurntablePlan:
             alg.check_cancelled(steps)
             result, cached = self._sketch(value, side, steps)
             alg.check_cancelled(steps)
-            layer = _frame_layer(layout_crs, self.cueing, self.renderer_for, result.strokes)
+            layer = _frame_layer(layout_crs, self.cueing, self.renderer_for, result.table)
             shown = azimuth.normalise(value)
             writer.write(layer, extent, staged.path(i),
                          label=alg.tr("azimuth {0:g}\u00b0").format(round(shown, 6)))
@@ -780,7 +779,7 @@ class TurntablePlan:
                 i + 1, n, shown,
                 views.VIEW_NAMES[side] if side is not None
                 else alg.tr("rotated grid, rating cached") if cached
-                else alg.tr("rotated grid rated"), len(result.strokes)))
+                else alg.tr("rotated grid rated"), len(result.table)))
             entries.append({"file": frames.frame_name(i, n), "azimuth": shown,
                             "pivot": list(frame.pivot), "extent": list(extent)})
         return {"kind": "turntable", "frames": entries}

@@ -36,7 +36,7 @@ from qgis.core import (
 from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QColor, QFont
 
-from . import export_layout
+from . import export_layout, line_outputs
 
 FRAME_PATTERN = re.compile(r"^frame_\d{4,}\.png$")
 INDEX_NAME = "frames.json"
@@ -156,24 +156,21 @@ def layout_layer(crs, fields, name="frame"):
     return layer
 
 
-def add_strokes(layer, strokes, with_depth, horizon_name):
-    """The sketch's layout features, as ``terrainsketch:sketch`` writes them (same attributes,
-    same geometries, same order)."""
+def add_strokes(layer, table, horizon_name):
+    """The layout features of a sketch's StrokeTable, as ``terrainsketch:sketch`` writes them
+    (same attributes, the layer's fields being the table's columns; same geometries, same
+    order)."""
     fields = layer.fields()
+    rows = line_outputs.table_rows(table, fields.names(), horizon_name)
+    x, y = table.layout[:, 0].tolist(), table.layout[:, 1].tolist()
+    bounds = table.part_offsets.tolist()
     features = []
-    for stroke in strokes:
-        attributes = [stroke.stroke_type, stroke.profile, stroke.first_cell, stroke.last_cell,
-                      stroke.n_cells, stroke.n_core,
-                      None if stroke.stroke_type == horizon_name else stroke.max_rating]
-        if with_depth:
-            attributes.append(stroke.depth)
-        for part in stroke.layout_parts:
-            piece = QgsFeature(fields)
-            piece.setAttributes(attributes)
-            # The same vertices as the sketch's fromPolylineXY, three times faster.
-            piece.setGeometry(QgsGeometry(QgsLineString(part[:, 0].tolist(),
-                                                        part[:, 1].tolist())))
-            features.append(piece)
+    for p, stroke in enumerate(table.part_stroke.tolist()):
+        piece = QgsFeature(fields)
+        piece.setAttributes(list(rows[stroke]))
+        a, b = bounds[p], bounds[p + 1]
+        piece.setGeometry(QgsGeometry(QgsLineString(x[a:b], y[a:b])))
+        features.append(piece)
     layer.dataProvider().addFeatures(features)
     layer.updateExtents()
     return layer

@@ -45,17 +45,23 @@ def write_table(table, unrated, strokes_output, layout_output, fields, feedback)
     a (sink, output name).  Each of ``fields`` is the table's column of its name; max_rating
     is NULL for strokes of type ``unrated`` (the horizon, the skyline: they have no rating)
     and where it is NaN.  Raises errors.Cancelled on a cancel."""
+    rows = table_rows(table, fields.names(), unrated)
+    write_all([(*strokes_output, rows, table.xyz, table.offsets),
+               (*layout_output, [rows[j] for j in table.part_stroke.tolist()], table.layout,
+                table.part_offsets)], fields, feedback)
+
+
+def table_rows(table, names, unrated):
+    """The attribute rows of the strokes of ``table``: its columns ``names``, as plain Python
+    values; max_rating NULL for strokes of type ``unrated`` and where it is NaN."""
     columns = []
-    for name in fields.names():
+    for name in names:
         if name == "max_rating":
             values = np.where(table.stroke_type == unrated, np.nan, table.max_rating).tolist()
             columns.append([None if math.isnan(v) else v for v in values])
         else:
             columns.append(getattr(table, name).tolist())
-    rows = list(zip(*columns))
-    write_all([(*strokes_output, rows, table.xyz, table.offsets),
-               (*layout_output, [rows[j] for j in table.part_stroke.tolist()], table.layout,
-                table.part_offsets)], fields, feedback)
+    return list(zip(*columns))
 
 
 def _staged_geopackage(target):
