@@ -305,7 +305,7 @@ class SketchView:
         self._core = {}  # type index -> ((tolerance, depth detail), core mask, n_core)
         self._geometry = {}  # type index -> ((tolerance, depth detail, extensions), geometry)
         self._horizon = None  # cardinal views: TypeGeometry of the horizon, made when asked
-        self._edge_strokes = None  # rotated grids: ((simplification), horizon strokes)
+        self._edge_table = None  # rotated grids: ((simplification), horizon StrokeTable)
         _report(progress, 1.0)
 
     # ------------------------------------------------------------------ what the stage is for
@@ -411,12 +411,13 @@ class SketchView:
         return TypeGeometry(found, u, z, offsets, points, piece_offsets, piece_stroke)
 
     def _edge_horizon(self, params):
+        """The StrokeTable of a rotated grid's horizon (made once for each simplification)."""
         asked = (int(params.simplify_method), float(params.simplify_tolerance))
-        if self._edge_strokes is None or self._edge_strokes[0] != asked:
-            self._edge_strokes = (asked, _back_edge_horizon(
+        if self._edge_table is None or self._edge_table[0] != asked:
+            self._edge_table = (asked, StrokeTable.of_strokes(_back_edge_horizon(
                 self.grid, self.view, self.z_view, self.drawn_y, self.t0, self.t1, self.edge,
-                params, self.along, self.x0))
-        return self._edge_strokes[1]
+                params, self.along, self.x0)))
+        return self._edge_table[1]
 
     # ------------------------------------------------------------------ results
 
@@ -432,7 +433,7 @@ class SketchView:
                 _report(progress, (i + 1) * 0.15 / (1.0 - VIEW_SHARE))
         if params.horizon:
             if self.edge is not None:
-                tables.append(StrokeTable.of_strokes(self._edge_horizon(params)))
+                tables.append(self._edge_horizon(params))
             else:
                 horizon = self.horizon_geometry()
                 if horizon is not None:
@@ -455,7 +456,7 @@ class SketchView:
                                        geometry.found["profile"].size, params))
         if params.horizon:
             if self.edge is not None:
-                edge = StrokeTable.of_strokes(self._edge_horizon(params))
+                edge = self._edge_horizon(params)
                 out.append(LayoutLines(HORIZON, edge.layout, edge.part_offsets, len(edge)))
             else:
                 horizon = self.horizon_geometry()
