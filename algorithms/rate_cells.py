@@ -215,12 +215,17 @@ class RateCells(TerrainSketchAlgorithm):
                 # and the rating threads serve every strip.
                 reader = _StripReader(layer, band, windows, in_thread=threads > 1)
                 try:
-                    with rating.thread_pool(threads) as pool:
-                        self._rate_rows(layer, band, dataset, info, row_spacing, col_spacing,
-                                        metric, z_factor, kernel, threads, pool, writer,
-                                        reader, feedback)
-                        self._rate_columns(dataset, col_spacing, metric, z_factor, kernel,
-                                           threads, pool, writer, reader, feedback)
+                    clock = time.perf_counter()
+                    written = writer.busy_seconds
+                    rating.rate_strips(
+                        self._strips_to_rate(layer, band, dataset, info, row_spacing,
+                                             col_spacing, z_factor, writer, reader, feedback),
+                        2 * cells, metric, z_factor, _progress(feedback, 0.0, 0, 2, 1),
+                        kernel=kernel, threads=threads)
+                    # (less the reading and writing, when they run on this thread)
+                    self._timing["rate"] += time.perf_counter() - clock - (
+                        0.0 if threads > 1
+                        else reader.busy_seconds + writer.busy_seconds - written)
                 finally:
                     reader.close()
                     self._timing["read"] += reader.busy_seconds
@@ -258,9 +263,10 @@ class RateCells(TerrainSketchAlgorithm):
     # ------------------------------------------------------------------ rating in strips
     #
     # Rows are rated from strips of whole rows, then columns from strips of whole columns, so
-    # that only one strip of the DEM and of its ratings is in memory at a time.  Ratings along
-    # one profile do not depend on any other profile, so the result is the same as rating the
-    # whole DEM at once.
+    # that only a few strips of the DEM and of its ratings are in memory at a time (on more
+    # than one thread: one rated, the next queued for the rating threads, one read ahead and
+    # one being written).  Ratings along one profile do not depend on any other profile, so the
+    # result is the same as rating the whole DEM at once.
 
     def _summarise(self, layer, band, summary, info, z_factor, row_spacing, col_spacing,
                    feedback):
@@ -274,47 +280,35 @@ class RateCells(TerrainSketchAlgorithm):
         units_and_spacing.warn_about_relief(info, summary.relief(), z_factor, row_spacing,
                                             col_spacing, feedback)
 
-    def _rate_rows(self, layer, band, dataset, info, row_spacing, col_spacing, metric,
-                   z_factor, kernel, threads, pool, writer, reader, feedback):
-        """Rate the rows into band 1, 0-50 % of the progress, then check and warn about the
-        DEM's values (gathered on the way).  pool: the rating.thread_pool of ``threads``."""
+    def _strips_to_rate(self, layer, band, dataset, info, row_spacing, col_spacing, z_factor,
+                        writer, reader, feedback):
+        """The strips for rating.rate_strips: the rows in strips of whole rows into band 1,
+        then the columns in strips of whole columns into band 2, each strip given to the
+        writer as soon as it is rated.  Between the two, the DEM's values (gathered from the
+        row strips) are checked and warned about."""
         height, width = dataset.RasterYSize, dataset.RasterXSize
-        out_band = dataset.GetRasterBand(1)
         row_spacing = np.broadcast_to(np.asarray(row_spacing, dtype=np.float64), (height,))
         summary = dem_reading.ValueSummary(layer, band, z_factor)
-        for r0, n in _strips(height, width, out_band.GetBlockSize()[1]):
+
+        def writing(out_band, xoff, yoff):
+            return lambda ratings: writer.write(out_band, ratings, xoff, yoff)
+
+        def strip(window):
             if feedback.isCanceled():
                 raise Cancelled()
-            dem, valid = reader.next((r0, 0, n, width))
+            return reader.next(window)
+
+        rows, columns = dataset.GetRasterBand(1), dataset.GetRasterBand(2)
+        for r0, n in _strips(height, width, rows.GetBlockSize()[1]):
+            dem, valid = strip((r0, 0, n, width))
             summary.add(dem, valid)
-            clock = time.perf_counter()
-            rated = rating.rate_profiles(
-                dem, valid, metric, spacing=row_spacing[r0:r0 + n], z_factor=z_factor,
-                progress=_progress(feedback, 0.0, r0, n, height), kernel=kernel,
-                threads=threads, pool=pool)
-            self._timing["rate"] += time.perf_counter() - clock
-            del dem, valid  # rate_profiles gives NaN where the DEM has none
-            writer.write(out_band, rated, 0, r0)
+            # (the rating is NaN where the DEM has no elevation)
+            yield 0, dem, valid, row_spacing[r0:r0 + n], writing(rows, 0, r0)
         self._summarise(layer, band, summary, info, z_factor, row_spacing, col_spacing,
                         feedback)
-
-    def _rate_columns(self, dataset, col_spacing, metric, z_factor, kernel, threads, pool,
-                      writer, reader, feedback):
-        """Rate the columns into band 2, 50-100 % of the progress (pool as _rate_rows)."""
-        height, width = dataset.RasterYSize, dataset.RasterXSize
-        out_band = dataset.GetRasterBand(2)
-        for c0, n in _strips(width, height, out_band.GetBlockSize()[0]):
-            if feedback.isCanceled():
-                raise Cancelled()
-            dem, valid = reader.next((0, c0, height, n))
-            clock = time.perf_counter()
-            rated = rating.rate_columns(
-                dem, valid, metric, spacing=col_spacing, z_factor=z_factor,
-                progress=_progress(feedback, 0.5, c0, n, width), kernel=kernel,
-                threads=threads, pool=pool)
-            self._timing["rate"] += time.perf_counter() - clock
-            del dem, valid
-            writer.write(out_band, rated, c0, 0)
+        for c0, n in _strips(width, height, columns.GetBlockSize()[0]):
+            dem, valid = strip((0, c0, height, n))
+            yield 1, dem, valid, col_spacing, writing(columns, c0, 0)
 
     def _write_strip(self, out_band, values, xoff, yoff, dataset):
         # With gdal.UseExceptions() (QGIS >= 3.34) GDAL raises; the reason is kept as text.

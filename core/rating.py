@@ -165,6 +165,60 @@ def _pool_for(pool, threads):
         yield own
 
 
+def rate_strips(strips, cells, metric=AREA, z_factor=1.0, progress=None, kernel=None,
+                threads=None, pool=None):
+    """Rate strips of a DEM one after another, as rate_profiles and rate_columns would.
+
+    strips: an iterable of (axis, z, valid, spacing, rated): the rows of z (axis 0; spacing
+    a scalar or one value per row) or its columns (axis 1; one spacing); rated(ratings) is
+    called in this thread with each strip's ratings (z's shape), in order, once they are
+    final.  cells: the cells of all strips, for the progress (fractions of all of them).
+    With the compiled kernel on more than one thread, the next strip is taken from
+    ``strips`` and its profiles handed to the threads before this strip's last ones end, so
+    that no thread waits while this one reads, checks or hands out strips; the ratings are
+    the same bit for bit.  Otherwise each strip is rated when taken.  pool: as rate_profiles.
+    """
+    kernel, threads = choose_kernel(kernel), _threads(threads)
+    if kernel == "numba" and threads > 1:
+        parts = (_numba_strip(axis, z, valid, spacing, metric, float(z_factor), rated)
+                 for axis, z, valid, spacing, rated in strips)
+        _numba_in_chunks(parts, progress, threads, pool, total=cells)
+        return
+    total, done = max(1, cells), 0
+    with _pool_for(pool, threads) as pool:  # one pool for all the strips
+        for axis, z, valid, spacing, rated in strips:
+            size = np.size(z)
+
+            def strip_progress(fraction, done=done, size=size):
+                return progress is None or progress((done + fraction * size) / total)
+
+            rate = rate_columns if axis else rate_profiles
+            rated(rate(z, valid, metric, spacing, z_factor, strip_progress, kernel=kernel,
+                       threads=threads, pool=pool))
+            done += size
+    if progress is not None and progress(1.0) is False:
+        raise Cancelled()
+
+
+def _numba_strip(axis, z, valid, spacing, metric, z_factor, rated):
+    """One part (see _numba_in_chunks) rating the rows (axis 0) or columns (axis 1) of a
+    strip with the compiled kernel; its finish calls rated(ratings)."""
+    if axis:
+        spacing = np.asarray(spacing, dtype=np.float64)
+        if spacing.ndim != 0:
+            raise ValueError("the spacing of columns must be a single value")
+        _check_spacing(spacing)
+        z, valid, _ = _prepare(z, valid, 1.0, metric, z_factor)
+        make, n_profiles, spacing = _numba_column_tasks, z.shape[1], float(spacing)
+    else:
+        z, valid, spacing = _prepare(z, valid, spacing, metric, z_factor)
+        make, n_profiles = _numba_row_tasks, z.shape[0]
+    out = np.empty(z.shape)
+    parts = make(z, valid, spacing, metric, z_factor, out, None, max(1, n_profiles))
+    pieces = [piece for _, part_pieces, _ in parts for piece in part_pieces]
+    return out.size, pieces, lambda: rated(out)
+
+
 def rate_dem(dem, valid=None, metric=AREA, row_spacing=1.0, col_spacing=1.0, z_factor=1.0,
              progress=None, chunk_cells=None, kernel=None, threads=None, rated=None,
              part_profiles=None):
@@ -395,25 +449,35 @@ def _chunks(n_profiles, n, chunk_cells, part_profiles):
             for start in range(0, n_profiles, per_chunk)]
 
 
-def _numba_in_chunks(parts, progress, threads, pool=None):
+def _numba_in_chunks(parts, progress, threads, pool=None, total=None):
     """Rate ``parts`` ((cells, pieces, finished) each) with the compiled kernel on
     ``threads`` threads.
 
-    The pieces of all parts are queued in order and each thread takes the next as it gets
+    The pieces of the parts are queued in order and each thread takes the next as it gets
     free, so a thread slowed by other work (the output's writer) leaves the rest to the
-    others instead of holding up the end of a part.  finished() (if not None) is called, and
-    progress reported, in this thread as each part is rated, in order.  The kernel releases
-    the GIL; each profile is rated on its own, so the ratings are the same bit for bit on
-    any number of threads.  A cancel (progress returning False) drops the pieces not yet
-    begun and waits for the others.  pool: a thread_pool's (None: one for this call)."""
-    total = max(1, sum(cells for cells, _, _ in parts))
+    others instead of holding up the end of a part.  A part is taken from ``parts`` and its
+    pieces queued while the part before is rated, so that the threads go on rating while
+    this thread makes the next part (rate_strips: reads and checks a strip).  finished() (if
+    not None) is called, and progress reported, in this thread as each part is rated, in
+    order.  The kernel releases the GIL; each profile is rated on its own, so the ratings
+    are the same bit for bit on any number of threads.  A cancel (progress returning False)
+    or an error (of finished() or of ``parts``) drops the pieces not yet begun and waits for
+    the others.  parts: a list, or an iterable of parts whose cells add up to ``total``.
+    pool: a thread_pool's (None: one for this call)."""
+    if total is None:
+        parts = list(parts)
+        total = sum(cells for cells, _, _ in parts)
+        alone = threads <= 1 or sum(len(pieces) for _, pieces, _ in parts) <= 1
+    else:
+        alone = threads <= 1
+    total = max(1, total)
     done = 0
 
     def report(fraction):
         if progress is not None and progress(fraction) is False:
             raise Cancelled()
 
-    if threads <= 1 or sum(len(pieces) for _, pieces, _ in parts) <= 1:
+    if alone:
         for cells, pieces, finished in parts:
             report(done / total)
             for piece in pieces:
@@ -423,18 +487,29 @@ def _numba_in_chunks(parts, progress, threads, pool=None):
             done += cells
         report(1.0)
         return
+    source = iter(parts)
     with _pool_for(pool, threads) as pool:
-        queued = [[pool.submit(piece) for piece in pieces] for _, pieces, _ in parts]
+        queued = []  # (part, its futures): begun, not yet finished
+
+        def queue_next():
+            part = next(source, None)
+            if part is not None:
+                queued.append((part, [pool.submit(piece) for piece in part[1]]))
+
         try:
-            for (cells, pieces, finished), futures in zip(parts, queued):
+            queue_next()
+            while queued:
+                queue_next()  # behind this part's pieces, before they end
+                (cells, _, finished), futures = queued[0]
                 for k, future in enumerate(futures):
                     future.result()
                     report((done + cells * (k + 1) / len(futures)) / total)
+                del queued[0]
                 if finished is not None:
                     finished()
                 done += cells
         except BaseException:
-            every = [future for futures in queued for future in futures]
+            every = [future for _, futures in queued for future in futures]
             for future in every:
                 future.cancel()
             wait(every)  # the pieces begun write into the caller's arrays: let them end

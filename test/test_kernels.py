@@ -350,3 +350,117 @@ def test_a_thread_pool_serves_calls_in_a_row(kernel, monkeypatch):
     assert started and len(set(started)) == len(started)
     assert set(started) <= {f"{rating.THREAD_NAME}_0", f"{rating.THREAD_NAME}_1"}
     assert threading.active_count() == before
+
+
+def strips_of(rng, count=5):
+    """(axis, z, valid, spacing) strips: rows with a spacing per row, columns with one."""
+    strips = []
+    for k in range(count):
+        z = np.cumsum(rng.integers(-3, 4, (24 + k, 90 - 7 * k)), axis=1).astype(float)
+        z[rng.random(z.shape) < 0.03] = np.nan
+        axis = k % 2
+        spacing = 20.0 if axis else rng.uniform(10, 40, z.shape[0])
+        strips.append((axis, z, np.isfinite(z), spacing))
+    return strips
+
+
+@pytest.mark.parametrize("kernel", ["numpy", "numba"])
+@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("metric", rating.METRICS)
+def test_rate_strips_rates_each_strip_as_alone(kernel, threads, metric, monkeypatch):
+    """rate_strips gives each strip, in order and once, what rate_profiles (rows) or
+    rate_columns (columns) gives it alone, bit for bit, on one thread and on two (where the
+    next strip is queued before this one ends), and progress that never goes back."""
+    monkeypatch.setattr(rating, "PIECE_CELLS", 8 * 90)  # pieces of 8 profiles: many a strip
+    strips = strips_of(np.random.default_rng(31 + metric))
+    want = [(rating.rate_columns if axis else rating.rate_profiles)(
+        z, valid, metric, spacing, 1.5, kernel="numba", threads=1)
+        for axis, z, valid, spacing in strips]
+    got, fractions = [], []
+    given = [(axis, z, valid, spacing, lambda r, k=k: got.append((k, r)))
+             for k, (axis, z, valid, spacing) in enumerate(strips)]
+    rating.rate_strips(iter(given), sum(z.size for _, z, _, _ in strips), metric, 1.5,
+                       progress=lambda f: fractions.append(f), kernel=kernel, threads=threads)
+    assert [k for k, _ in got] == list(range(len(strips)))
+    for (_, ratings), expected in zip(got, want):
+        assert_bits_equal(ratings, expected)
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0
+
+
+def test_rate_strips_takes_the_next_strip_before_this_one_ends(monkeypatch):
+    """On two threads with the compiled kernel, the next strip is taken (read, checked by the
+    caller) while this one is rated: the caller's work between strips leaves no thread
+    idle.  A cancel drops what is queued: no strip is rated or handed on after it, and
+    nothing runs on."""
+    import time
+
+    from terrain_sketch.core import rating_numba
+
+    if rating.available_cores() < 2:
+        pytest.skip("one core: the rating runs on the caller's thread")
+    running, pieces = [], []
+    real = rating_numba.rate_rows_into
+
+    def slow(*args):
+        running.append(1)
+        pieces.append(1)
+        try:
+            time.sleep(0.003)
+            return real(*args)
+        finally:
+            running.pop()
+
+    monkeypatch.setattr(rating_numba, "rate_rows_into", slow)
+    monkeypatch.setattr(rating, "PIECE_CELLS", 8 * 100)
+    rng = np.random.default_rng(8)
+    zs = [rng.random((64, 100)) for _ in range(6)]
+    events = []
+
+    def strips():
+        for k, z in enumerate(zs):
+            # while the strip before is rated, some of its pieces are still to run
+            events.append(("taken", k, len(pieces)))
+            yield 0, z, None, 1.0, lambda r, k=k: events.append(("rated", k, len(pieces)))
+
+    rating.rate_strips(strips(), 6 * 6400, kernel="numba", threads=2)
+    taken = {k: n for what, k, n in events if what == "taken"}
+    rated = {k: n for what, k, n in events if what == "rated"}
+    assert sorted(rated) == list(range(6))
+    for k in range(1, 6):  # strip k taken before strip k - 1 was fully rated
+        assert taken[k] < rated[k - 1]
+    # a cancel at the third progress report: the strips queued are dropped
+    events.clear()
+    pieces.clear()
+    calls = []
+    with pytest.raises(rating.Cancelled):
+        rating.rate_strips(strips(), 6 * 6400, kernel="numba", threads=2,
+                           progress=lambda f: calls.append(f) or len(calls) < 3)
+    assert [k for what, k, _ in events if what == "rated"] == []
+    assert len([1 for what, _, _ in events if what == "taken"]) <= 2
+    done = len(pieces)
+    time.sleep(0.05)
+    assert len(pieces) == done and running == []
+
+
+@pytest.mark.parametrize("where", ["strips", "rated"])
+def test_rate_strips_raises_the_callers_error_and_stops(where, monkeypatch):
+    """An error of the caller's (its strips, say an unreadable strip, or its rated, say a
+    full disk) comes out of rate_strips as it is, with the pieces queued dropped and none
+    left running."""
+    if rating.available_cores() < 2:
+        pytest.skip("one core: the rating runs on the caller's thread")
+    monkeypatch.setattr(rating, "PIECE_CELLS", 8 * 100)
+    rng = np.random.default_rng(9)
+    rated = []
+
+    def strips():
+        for k in range(4):
+            if where == "strips" and k == 2:
+                raise OSError("strip 2 unreadable")
+            yield 0, rng.random((64, 100)), None, 1.0, lambda r, k=k: (
+                rated.append(k), where == "rated" and k == 1 and 1 / 0)
+
+    error = OSError if where == "strips" else ZeroDivisionError
+    with pytest.raises(error):
+        rating.rate_strips(strips(), 4 * 6400, kernel="numba", threads=2)
+    assert rated == ([0] if where == "strips" else [0, 1])

@@ -212,9 +212,16 @@ def spy(monkeypatch):
             rated(1, 0, columns)
         return rows, columns
 
+    def fake_rate_strips(strips, cells, metric=0, z_factor=1.0, progress=None, kernel=None,
+                         threads=None, pool=None):
+        for axis, z, valid, spacing, rated in strips:
+            rate = fake_rate_columns if axis else fake_rate_profiles
+            rated(rate(z, valid, metric, spacing, z_factor, progress, None, kernel, threads))
+
     monkeypatch.setattr(rating, "rate_profiles", fake_rate_profiles)
     monkeypatch.setattr(rating, "rate_columns", fake_rate_columns)
     monkeypatch.setattr(rating, "rate_dem", fake_rate_dem)
+    monkeypatch.setattr(rating, "rate_strips", fake_rate_strips)
     return calls
 
 
@@ -335,7 +342,7 @@ def test_failure_in_the_core_leaves_no_file(run_alg, write_dem, tmp_path, monkey
     def broken(*args, **kwargs):
         raise RuntimeError("kernel exploded")
 
-    for name in ("rate_profiles", "rate_columns", "rate_dem"):
+    for name in ("rate_profiles", "rate_columns", "rate_dem", "rate_strips"):
         monkeypatch.setattr(rating, name, broken)
     dem = write_dem(tmp_path / "dem.tif", terrain(6, 6), (0, 30, 0, 0, 0, -30), 32611)
     (tmp_path / "out").mkdir()
@@ -402,27 +409,25 @@ def test_missing_input_is_refused(run_alg, tmp_path):
 
 @pytest.fixture()
 def core_calls(monkeypatch):
-    """Count the calls of the real rate_profiles and rate_columns (and the cells each got),
-    rating as usual; a column call is counted as (columns, rows), the profiles it rates."""
+    """Record the strips the real rate_strips takes (the shape of each one's profiles; a
+    strip of columns as (columns, rows)), rating as usual."""
     class Calls(list):
-        """The shape of each call's profiles; .spacings: each call's spacing per profile."""
+        """The shape of each strip's profiles; .spacings: each strip's spacing per profile."""
 
     calls = Calls()
-    real_rows, real_columns = rating.rate_profiles, rating.rate_columns
-
-    def counted_rows(z, valid=None, metric=0, spacing=1.0, *args, **kwargs):
-        calls.append(np.shape(z))
-        spacings.append(np.broadcast_to(np.array(spacing, dtype=float), np.shape(z)[:1]))
-        return real_rows(z, valid, metric, spacing, *args, **kwargs)
-
-    def counted_columns(z, valid=None, metric=0, spacing=1.0, *args, **kwargs):
-        calls.append(np.shape(z)[::-1])
-        spacings.append(np.broadcast_to(np.array(spacing, dtype=float), np.shape(z)[1:]))
-        return real_columns(z, valid, metric, spacing, *args, **kwargs)
-
-    monkeypatch.setattr(rating, "rate_profiles", counted_rows)
-    monkeypatch.setattr(rating, "rate_columns", counted_columns)
     spacings = calls.spacings = []
+    real_strips = rating.rate_strips
+
+    def counted_strips(strips, *args, **kwargs):
+        def recorded():
+            for axis, z, valid, spacing, rated in strips:
+                calls.append(np.shape(z)[::-1] if axis else np.shape(z))
+                spacings.append(np.broadcast_to(np.array(spacing, dtype=float),
+                                                calls[-1][:1]))
+                yield axis, z, valid, spacing, rated
+        return real_strips(recorded(), *args, **kwargs)
+
+    monkeypatch.setattr(rating, "rate_strips", counted_strips)
     return calls
 
 
@@ -503,11 +508,15 @@ def cancel_at(feedback, percent):
     feedback.progressChanged.connect(lambda p: feedback.cancel() if p >= percent else None)
 
 
-def test_cancel_after_the_first_strip_stops_there(run_alg, write_dem, tmp_path, core_calls):
+@pytest.mark.parametrize("threads", ["1", "2"])
+def test_cancel_after_the_first_strip_stops_there(run_alg, write_dem, tmp_path, core_calls,
+                                                  monkeypatch, threads):
     """A big-ish DEM (2400 x 2000 cells, several strips of rows at the real strip size),
-    cancelled once the first strip is rated: nothing more is rated, nothing is left behind."""
+    cancelled once the first strip is rated: nothing more is rated (on two threads, the strip
+    queued behind it is dropped), nothing is left behind."""
     from qgis.core import QgsProcessingException, QgsProcessingFeedback
 
+    monkeypatch.setenv(rating.THREADS_VARIABLE, threads)
     height, width = 2400, 2000
     strips = list(rate_cells._strips(height, width, rate_cells._tile_size(width, height)))
     rows_per_strip = strips[0][1]
@@ -519,7 +528,8 @@ def test_cancel_after_the_first_strip_stops_there(run_alg, write_dem, tmp_path, 
     (tmp_path / "out").mkdir()
     with pytest.raises(QgsProcessingException, match="Cancelled"):
         run_alg(dem, tmp_path / "out" / "r.tif", feedback=feedback)
-    assert core_calls == [(rows_per_strip, width)]
+    # one strip more on two threads: the next is taken before this one's end
+    assert core_calls == [(rows_per_strip, width)] * (1 if threads == "1" else 2)
     assert os.listdir(tmp_path / "out") == []
 
 
@@ -539,15 +549,18 @@ def test_cancel_in_the_column_pass_leaves_no_file(run_alg, write_dem, tmp_path, 
     (tmp_path / "out").mkdir()
     with pytest.raises(QgsProcessingException, match="Cancelled"):
         run_alg(dem, tmp_path / "out" / "r.tif", feedback=feedback)
-    assert core_calls == [(16, 80)] * 6 + [(4, 80)] + [(16, 100)]
+    # (and on two threads perhaps the next strip, queued before this one's end)
+    assert core_calls[:8] == [(16, 80)] * 6 + [(4, 80)] + [(16, 100)]
+    assert core_calls[8:] in ([], [(16, 100)])
     assert os.listdir(tmp_path / "out") == []
 
 
 def test_cancel_while_a_strip_is_written_stops_soon_after(run_alg, write_dem, tmp_path,
                                                          monkeypatch, core_calls):
     """Cancel is checked between strips too, not only by the rating core.  A strip is written
-    (in the writer thread) while the next is rated, so a cancel during the first strip's
-    write stops the run within the next two strips (of eight), with nothing left behind."""
+    (in the writer thread) while the next is rated, and the strip after that is taken before
+    the next one's end, so a cancel during the first strip's write stops the run within the
+    next three strips (of eight), with nothing left behind."""
     from qgis.core import QgsProcessingException, QgsProcessingFeedback
 
     monkeypatch.setattr(rate_cells, "STRIP_CELLS", 16 * 40)
@@ -566,7 +579,7 @@ def test_cancel_while_a_strip_is_written_stops_soon_after(run_alg, write_dem, tm
     (tmp_path / "out").mkdir()
     with pytest.raises(QgsProcessingException, match="Cancelled"):
         run_alg(dem, tmp_path / "out" / "r.tif", feedback=feedback)
-    assert 1 <= len(core_calls) <= 3 and set(core_calls) == {(16, 40)}
+    assert 1 <= len(core_calls) <= 4 and set(core_calls) == {(16, 40)}
     assert os.listdir(tmp_path / "out") == []
 
 
