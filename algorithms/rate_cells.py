@@ -41,10 +41,12 @@ BAND_DESCRIPTIONS = ("Row rating (profiles west to east)",
                      "Column rating (profiles north to south)")
 
 # Cells of the DEM read and rated at a time (a strip of whole rows or whole columns): the
-# memory ratecells needs beyond QGIS's own is a strip's, whatever the DEM's size, about 90
-# bytes a cell with the NumPy kernel and 55 with numba (measured; README "Memory and speed"),
-# and the next strip's, read ahead on more than one thread.  A DEM of at most one strip is
-# read once and rated both ways at once.
+# memory ratecells needs beyond QGIS's own is a few strips', whatever the DEM's size: the
+# strip rated, about 90 bytes a cell with the NumPy kernel and 55 with numba (measured;
+# README "Memory and speed"), and on more than one thread the next strip queued behind it
+# (numba), up to two read ahead and up to two of ratings at the writer (about 70 bytes a
+# strip cell in all with numba).  A DEM of at most one strip is read once and rated both
+# ways at once.
 STRIP_CELLS = 1_000_000
 # ... but at least this many profiles a strip while that stays within MAX_STRIP_CELLS (a
 # 100,000 x 100,000 mosaic: 128 x 100,000 cells, about 0.6 GB), so that the output's tiles stay
@@ -222,7 +224,8 @@ class RateCells(TerrainSketchAlgorithm):
                                              col_spacing, z_factor, writer, reader, feedback),
                         2 * cells, metric, z_factor, _progress(feedback, 0.0, 0, 2, 1),
                         kernel=kernel, threads=threads)
-                    # (less the reading and writing, when they run on this thread)
+                    # On more than one thread the span of the rating, the reading and writing
+                    # beside it; on one, less the reading and writing.
                     self._timing["rate"] += time.perf_counter() - clock - (
                         0.0 if threads > 1
                         else reader.busy_seconds + writer.busy_seconds - written)
@@ -263,9 +266,8 @@ class RateCells(TerrainSketchAlgorithm):
     # ------------------------------------------------------------------ rating in strips
     #
     # Rows are rated from strips of whole rows, then columns from strips of whole columns, so
-    # that only a few strips of the DEM and of its ratings are in memory at a time (on more
-    # than one thread: one rated, the next queued for the rating threads, one read ahead and
-    # one being written).  Ratings along one profile do not depend on any other profile, so the
+    # that only a few strips of the DEM and of its ratings are in memory at a time (see
+    # STRIP_CELLS).  Ratings along one profile do not depend on any other profile, so the
     # result is the same as rating the whole DEM at once.
 
     def _summarise(self, layer, band, summary, info, z_factor, row_spacing, col_spacing,
@@ -284,8 +286,9 @@ class RateCells(TerrainSketchAlgorithm):
                         writer, reader, feedback):
         """The strips for rating.rate_strips: the rows in strips of whole rows into band 1,
         then the columns in strips of whole columns into band 2, each strip given to the
-        writer as soon as it is rated.  Between the two, the DEM's values (gathered from the
-        row strips) are checked and warned about."""
+        writer once rated (on more than one thread, after the next strip is taken).  Between
+        the two, the DEM's values (gathered from the row strips) are checked and warned
+        about."""
         height, width = dataset.RasterYSize, dataset.RasterXSize
         row_spacing = np.broadcast_to(np.asarray(row_spacing, dtype=np.float64), (height,))
         summary = dem_reading.ValueSummary(layer, band, z_factor)
@@ -293,21 +296,21 @@ class RateCells(TerrainSketchAlgorithm):
         def writing(out_band, xoff, yoff):
             return lambda ratings: writer.write(out_band, ratings, xoff, yoff)
 
-        def strip(window):
+        def read_strip(window):
             if feedback.isCanceled():
                 raise Cancelled()
             return reader.next(window)
 
         rows, columns = dataset.GetRasterBand(1), dataset.GetRasterBand(2)
         for r0, n in _strips(height, width, rows.GetBlockSize()[1]):
-            dem, valid = strip((r0, 0, n, width))
+            dem, valid = read_strip((r0, 0, n, width))
             summary.add(dem, valid)
             # (the rating is NaN where the DEM has no elevation)
             yield 0, dem, valid, row_spacing[r0:r0 + n], writing(rows, 0, r0)
         self._summarise(layer, band, summary, info, z_factor, row_spacing, col_spacing,
                         feedback)
         for c0, n in _strips(width, height, columns.GetBlockSize()[0]):
-            dem, valid = strip((0, c0, height, n))
+            dem, valid = read_strip((0, c0, height, n))
             yield 1, dem, valid, col_spacing, writing(columns, c0, 0)
 
     def _write_strip(self, out_band, values, xoff, yoff, dataset):
@@ -467,7 +470,7 @@ class _StripWriter:
     at once, in the caller's thread (a run capped at one thread).
 
     write(band, values, xoff, yoff) queues a strip (waiting while one is still queued, so
-    at most two strips of ratings are in memory); finish() waits for the last and raises the
+    the writer holds at most two strips of ratings); finish() waits for the last and raises the
     writer's error, if any; abandon() stops it without raising.  A failed write stops the
     writing; the error is raised in the main thread at the next write() or at finish()."""
 

@@ -140,9 +140,10 @@ def rate_columns(z, valid=None, metric=AREA, spacing=1.0, z_factor=1.0, progress
 @contextlib.contextmanager
 def thread_pool(threads):
     """Rating threads for several calls in a row: ``with thread_pool(n) as pool:``, then
-    ``pool=pool`` (and threads=n) in each rate_profiles and rate_columns call, so that a DEM
-    rated in strips starts its threads once, not once a strip (docs/performance.md).  The
-    pool is None for one thread: calls with threads=1 rate on the caller's thread."""
+    ``pool=pool`` (and threads=n) in each rate_profiles and rate_columns call, so that the
+    threads start once, not once a call (rate_strips makes one for all its strips;
+    docs/performance.md).  The pool is None for one thread: calls with threads=1 rate on the
+    caller's thread."""
     threads = _threads(threads)
     if threads <= 1:
         yield None
@@ -176,7 +177,9 @@ def rate_strips(strips, cells, metric=AREA, z_factor=1.0, progress=None, kernel=
     With the compiled kernel on more than one thread, the next strip is taken from
     ``strips`` and its profiles handed to the threads before this strip's last ones end, so
     that no thread waits while this one reads, checks or hands out strips; the ratings are
-    the same bit for bit.  Otherwise each strip is rated when taken.  pool: as rate_profiles.
+    the same bit for bit.  So a strip's arrays must stay as they are until its rated() is
+    called: the next strip is taken before that.  Otherwise each strip is rated when taken.
+    pool: as rate_profiles (None: one pool for all the strips).
     """
     kernel, threads = choose_kernel(kernel), _threads(threads)
     if kernel == "numba" and threads > 1:
@@ -202,7 +205,7 @@ def rate_strips(strips, cells, metric=AREA, z_factor=1.0, progress=None, kernel=
 
 def _numba_strip(axis, z, valid, spacing, metric, z_factor, rated):
     """One part (see _numba_in_chunks) rating the rows (axis 0) or columns (axis 1) of a
-    strip with the compiled kernel; its finish calls rated(ratings)."""
+    strip with the compiled kernel; its finished() calls rated(ratings)."""
     if axis:
         spacing = np.asarray(spacing, dtype=np.float64)
         if spacing.ndim != 0:
@@ -455,16 +458,18 @@ def _numba_in_chunks(parts, progress, threads, pool=None, total=None):
 
     The pieces of the parts are queued in order and each thread takes the next as it gets
     free, so a thread slowed by other work (the output's writer) leaves the rest to the
-    others instead of holding up the end of a part.  A part is taken from ``parts`` and its
-    pieces queued while the part before is rated, so that the threads go on rating while
-    this thread makes the next part (rate_strips: reads and checks a strip).  finished() (if
-    not None) is called, and progress reported, in this thread as each part is rated, in
-    order.  The kernel releases the GIL; each profile is rated on its own, so the ratings
+    others instead of holding up the end of a part.  parts: a list, whose pieces are all
+    queued at once (so that the threads rate on while this thread waits for the writer), or
+    an iterable of parts whose cells add up to ``total``, taken one ahead: the next part is
+    taken, and its pieces queued, while the part before is rated, so that the threads go on
+    rating while this thread makes it (rate_strips: reads and checks a strip).  finished()
+    (if not None) is called, and progress reported, in this thread as each part is rated,
+    in order.  The kernel releases the GIL; each profile is rated on its own, so the ratings
     are the same bit for bit on any number of threads.  A cancel (progress returning False)
-    or an error (of finished() or of ``parts``) drops the pieces not yet begun and waits for
-    the others.  parts: a list, or an iterable of parts whose cells add up to ``total``.
-    pool: a thread_pool's (None: one for this call)."""
-    if total is None:
+    or an error (of the kernel, of finished() or of ``parts``) drops the pieces not yet
+    begun and waits for the others.  pool: a thread_pool's (None: one for this call)."""
+    listed = total is None
+    if listed:
         parts = list(parts)
         total = sum(cells for cells, _, _ in parts)
         alone = threads <= 1 or sum(len(pieces) for _, pieces, _ in parts) <= 1
@@ -493,20 +498,28 @@ def _numba_in_chunks(parts, progress, threads, pool=None, total=None):
 
         def queue_next():
             part = next(source, None)
-            if part is not None:
-                queued.append((part, [pool.submit(piece) for piece in part[1]]))
+            if part is None:
+                return False
+            futures = []
+            queued.append((part, futures))  # first, so that a failed submit is waited for
+            futures.extend(pool.submit(piece) for piece in part[1])
+            return True
 
         try:
-            queue_next()
+            while queue_next() and listed:
+                pass
             while queued:
                 queue_next()  # behind this part's pieces, before they end
-                (cells, _, finished), futures = queued[0]
+                part, futures = queued[0]
+                cells, finished = part[0], part[2]
+                del part  # its pieces hold the strip's arrays: let them go once rated
                 for k, future in enumerate(futures):
                     future.result()
                     report((done + cells * (k + 1) / len(futures)) / total)
-                del queued[0]
+                del queued[0], futures
                 if finished is not None:
                     finished()
+                del finished
                 done += cells
         except BaseException:
             every = [future for _, futures in queued for future in futures]

@@ -370,18 +370,27 @@ def strips_of(rng, count=5):
 def test_rate_strips_rates_each_strip_as_alone(kernel, threads, metric, monkeypatch):
     """rate_strips gives each strip, in order and once, what rate_profiles (rows) or
     rate_columns (columns) gives it alone, bit for bit, on one thread and on two (where the
-    next strip is queued before this one ends), and progress that never goes back."""
+    next strip is queued before this one ends), in the caller's thread, and progress that
+    never goes back."""
+    import threading
+
     monkeypatch.setattr(rating, "PIECE_CELLS", 8 * 90)  # pieces of 8 profiles: many a strip
     strips = strips_of(np.random.default_rng(31 + metric))
     want = [(rating.rate_columns if axis else rating.rate_profiles)(
         z, valid, metric, spacing, 1.5, kernel="numba", threads=1)
         for axis, z, valid, spacing in strips]
-    got, fractions = [], []
-    given = [(axis, z, valid, spacing, lambda r, k=k: got.append((k, r)))
+    got, fractions, where = [], [], set()
+
+    def rated(ratings, k):
+        where.add(threading.get_ident())
+        got.append((k, ratings))
+
+    given = [(axis, z, valid, spacing, lambda r, k=k: rated(r, k))
              for k, (axis, z, valid, spacing) in enumerate(strips)]
     rating.rate_strips(iter(given), sum(z.size for _, z, _, _ in strips), metric, 1.5,
                        progress=lambda f: fractions.append(f), kernel=kernel, threads=threads)
     assert [k for k, _ in got] == list(range(len(strips)))
+    assert where == {threading.get_ident()}
     for (_, ratings), expected in zip(got, want):
         assert_bits_equal(ratings, expected)
     assert fractions == sorted(fractions) and fractions[-1] == 1.0
@@ -428,18 +437,20 @@ def test_rate_strips_takes_the_next_strip_before_this_one_ends(monkeypatch):
     assert sorted(rated) == list(range(6))
     for k in range(1, 6):  # strip k taken before strip k - 1 was fully rated
         assert taken[k] < rated[k - 1]
-    # a cancel at the third progress report: the strips queued are dropped
+    # a cancel at the third progress report: the pieces queued of both strips taken (8 each)
+    # are dropped, those begun have ended when it comes out
     events.clear()
     pieces.clear()
     calls = []
     with pytest.raises(rating.Cancelled):
         rating.rate_strips(strips(), 6 * 6400, kernel="numba", threads=2,
                            progress=lambda f: calls.append(f) or len(calls) < 3)
+    assert running == [] and len(pieces) < 8
     assert [k for what, k, _ in events if what == "rated"] == []
-    assert len([1 for what, _, _ in events if what == "taken"]) <= 2
+    assert len([1 for what, _, _ in events if what == "taken"]) == 2
     done = len(pieces)
     time.sleep(0.05)
-    assert len(pieces) == done and running == []
+    assert len(pieces) == done
 
 
 @pytest.mark.parametrize("where", ["strips", "rated"])
@@ -447,8 +458,25 @@ def test_rate_strips_raises_the_callers_error_and_stops(where, monkeypatch):
     """An error of the caller's (its strips, say an unreadable strip, or its rated, say a
     full disk) comes out of rate_strips as it is, with the pieces queued dropped and none
     left running."""
+    import time
+
+    from terrain_sketch.core import rating_numba
+
     if rating.available_cores() < 2:
         pytest.skip("one core: the rating runs on the caller's thread")
+    running, pieces = [], []
+    real = rating_numba.rate_rows_into
+
+    def slow(*args):
+        running.append(1)
+        pieces.append(1)
+        try:
+            time.sleep(0.003)
+            return real(*args)
+        finally:
+            running.pop()
+
+    monkeypatch.setattr(rating_numba, "rate_rows_into", slow)
     monkeypatch.setattr(rating, "PIECE_CELLS", 8 * 100)
     rng = np.random.default_rng(9)
     rated = []
@@ -464,3 +492,5 @@ def test_rate_strips_raises_the_callers_error_and_stops(where, monkeypatch):
     with pytest.raises(error):
         rating.rate_strips(strips(), 4 * 6400, kernel="numba", threads=2)
     assert rated == ([0] if where == "strips" else [0, 1])
+    # of the 8 pieces a strip, those of the strip queued behind were dropped, not rated
+    assert running == [] and len(pieces) < (8 + 8 if where == "strips" else 2 * 8 + 8)

@@ -176,10 +176,10 @@ def test_existing_output_is_replaced(run_alg, write_dem, tmp_path):
 
 @pytest.fixture()
 def spy(monkeypatch):
-    """Replace rate_profiles (and rate_columns and rate_dem, through it) by a recorder that
-    rates nothing: it returns the elevations times each profile's spacing, so the written bands
-    show which spacing every row and column got and where each strip landed.  Column calls
-    are recorded as rows of the transposed strip."""
+    """Replace rate_profiles (and rate_columns, rate_dem and rate_strips, through it) by a
+    recorder that rates nothing: it returns the elevations times each profile's spacing, so
+    the written bands show which spacing every row and column got and where each strip
+    landed.  Column calls are recorded as rows of the transposed strip."""
     calls = []
 
     def fake_rate_profiles(z, valid=None, metric=0, spacing=1.0, z_factor=1.0, progress=None,
@@ -410,21 +410,24 @@ def test_missing_input_is_refused(run_alg, tmp_path):
 @pytest.fixture()
 def core_calls(monkeypatch):
     """Record the strips the real rate_strips takes (the shape of each one's profiles; a
-    strip of columns as (columns, rows)), rating as usual."""
+    strip of columns as (columns, rows)), rating as usual; .rated: those it handed on rated."""
     class Calls(list):
         """The shape of each strip's profiles; .spacings: each strip's spacing per profile."""
 
     calls = Calls()
     spacings = calls.spacings = []
+    calls.rated = []
     real_strips = rating.rate_strips
 
     def counted_strips(strips, *args, **kwargs):
         def recorded():
             for axis, z, valid, spacing, rated in strips:
-                calls.append(np.shape(z)[::-1] if axis else np.shape(z))
-                spacings.append(np.broadcast_to(np.array(spacing, dtype=float),
-                                                calls[-1][:1]))
-                yield axis, z, valid, spacing, rated
+                shape = np.shape(z)[::-1] if axis else np.shape(z)
+                calls.append(shape)
+                spacings.append(np.broadcast_to(np.array(spacing, dtype=float), shape[:1]))
+                yield axis, z, valid, spacing, (
+                    lambda ratings, rated=rated, shape=shape: (calls.rated.append(shape),
+                                                               rated(ratings)))
         return real_strips(recorded(), *args, **kwargs)
 
     monkeypatch.setattr(rating, "rate_strips", counted_strips)
@@ -450,6 +453,7 @@ def test_strips_rate_exactly_as_the_whole_dem(run_alg, write_dem, tmp_path, monk
     per_row, per_col = (6, 4) if strip_cells == 300 else (32, 32)
     assert core_calls == ([(per_row, 50)] * (70 // per_row) + [(70 % per_row, 50)]
                           + [(per_col, 70)] * (50 // per_col) + [(50 % per_col, 70)])
+    assert core_calls.rated == core_calls
     # the spacing the strips got is the DEM's (to 1e-12: the plugin computes it its own way);
     # rating the whole DEM with exactly that spacing gives the same bits
     n_row_strips = -(-70 // per_row)
@@ -504,6 +508,12 @@ def test_a_strip_is_read_exactly(terrain_sketch_provider, write_dem, tmp_path):
         dem_reading.read_band(layer, 2, window=(0, 0, 5, 5))
 
 
+def strips_ahead(threads):
+    """Strips rate_strips takes beyond the one being rated: one with the compiled kernel on
+    more than one thread (taken before this one ends), else none."""
+    return int(rating.choose_kernel() == "numba" and rating.threads_that_run(threads) > 1)
+
+
 def cancel_at(feedback, percent):
     feedback.progressChanged.connect(lambda p: feedback.cancel() if p >= percent else None)
 
@@ -528,8 +538,9 @@ def test_cancel_after_the_first_strip_stops_there(run_alg, write_dem, tmp_path, 
     (tmp_path / "out").mkdir()
     with pytest.raises(QgsProcessingException, match="Cancelled"):
         run_alg(dem, tmp_path / "out" / "r.tif", feedback=feedback)
-    # one strip more on two threads: the next is taken before this one's end
-    assert core_calls == [(rows_per_strip, width)] * (1 if threads == "1" else 2)
+    # (and the next, taken before this one's end: dropped, never handed on)
+    assert core_calls == [(rows_per_strip, width)] * (1 + strips_ahead(int(threads)))
+    assert core_calls.rated == []
     assert os.listdir(tmp_path / "out") == []
 
 
@@ -540,6 +551,7 @@ def test_cancel_in_the_column_pass_leaves_no_file(run_alg, write_dem, tmp_path, 
     from qgis.core import QgsProcessingException, QgsProcessingFeedback
 
     monkeypatch.setattr(rate_cells, "STRIP_CELLS", 16 * 100)  # 16 rows or columns a strip
+    monkeypatch.setenv(rating.THREADS_VARIABLE, "2")
 
     monkeypatch.setattr(rate_cells, "MIN_STRIP_PROFILES", 1)
     z = terrain(100, 80, seed=8)
@@ -549,9 +561,9 @@ def test_cancel_in_the_column_pass_leaves_no_file(run_alg, write_dem, tmp_path, 
     (tmp_path / "out").mkdir()
     with pytest.raises(QgsProcessingException, match="Cancelled"):
         run_alg(dem, tmp_path / "out" / "r.tif", feedback=feedback)
-    # (and on two threads perhaps the next strip, queued before this one's end)
-    assert core_calls[:8] == [(16, 80)] * 6 + [(4, 80)] + [(16, 100)]
-    assert core_calls[8:] in ([], [(16, 100)])
+    # (and the next strip, taken before this one's end)
+    assert core_calls == [(16, 80)] * 6 + [(4, 80)] + [(16, 100)] * (1 + strips_ahead(2))
+    assert core_calls.rated == [(16, 80)] * 6 + [(4, 80)]
     assert os.listdir(tmp_path / "out") == []
 
 
