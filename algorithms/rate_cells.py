@@ -41,12 +41,12 @@ BAND_DESCRIPTIONS = ("Row rating (profiles west to east)",
                      "Column rating (profiles north to south)")
 
 # Cells of the DEM read and rated at a time (a strip of whole rows or whole columns): the
-# memory ratecells needs beyond QGIS's own is a few strips', whatever the DEM's size: the
-# strip rated, about 90 bytes a cell with the NumPy kernel and 55 with numba (measured;
-# README "Memory and speed"), and on more than one thread the next strip queued behind it
-# (numba), up to two read ahead and up to two of ratings at the writer (about 70 bytes a
-# strip cell in all with numba).  A DEM of at most one strip is read once and rated both
-# ways at once.
+# memory ratecells needs beyond QGIS's own is a few strips', whatever the DEM's size.  With
+# numba on more than one thread, up to about 70 bytes a strip cell: the strip rated and the
+# next queued behind it, 18 bytes a cell each (elevations, masks, ratings), up to two read
+# ahead (9) and up to two of ratings at the writer (8).  The NumPy kernel's working arrays
+# take about 90 bytes a cell of the strip it rates, and it queues no strip ahead.  A DEM of
+# at most one strip is read once and rated both ways at once.
 STRIP_CELLS = 1_000_000
 # ... but at least this many profiles a strip while that stays within MAX_STRIP_CELLS (a
 # 100,000 x 100,000 mosaic: 128 x 100,000 cells, about 0.6 GB), so that the output's tiles stay

@@ -458,11 +458,12 @@ def _numba_in_chunks(parts, progress, threads, pool=None, total=None):
 
     The pieces of the parts are queued in order and each thread takes the next as it gets
     free, so a thread slowed by other work (the output's writer) leaves the rest to the
-    others instead of holding up the end of a part.  parts: a list, whose pieces are all
-    queued at once (so that the threads rate on while this thread waits for the writer), or
-    an iterable of parts whose cells add up to ``total``, taken one ahead: the next part is
-    taken, and its pieces queued, while the part before is rated, so that the threads go on
-    rating while this thread makes it (rate_strips: reads and checks a strip).  finished()
+    others instead of holding up the end of a part.  parts: a list (total None), whose
+    pieces are all queued at once (so that the threads rate on while this thread waits for
+    the writer), or, ``total`` given (their cells), any iterable of parts, taken one ahead:
+    the next part is taken, and its pieces queued, while the part before is rated, so that
+    the threads go on rating while this thread makes it (rate_strips: reads and checks a
+    strip).  finished()
     (if not None) is called, and progress reported, in this thread as each part is rated,
     in order.  The kernel releases the GIL; each profile is rated on its own, so the ratings
     are the same bit for bit on any number of threads.  A cancel (progress returning False)
@@ -512,7 +513,7 @@ def _numba_in_chunks(parts, progress, threads, pool=None, total=None):
                 queue_next()  # behind this part's pieces, before they end
                 part, futures = queued[0]
                 cells, finished = part[0], part[2]
-                del part  # its pieces hold the strip's arrays: let them go once rated
+                del part  # an iterable's: its pieces hold the strip's arrays, let them go
                 for k, future in enumerate(futures):
                     future.result()
                     report((done + cells * (k + 1) / len(futures)) / total)

@@ -396,101 +396,156 @@ def test_rate_strips_rates_each_strip_as_alone(kernel, threads, metric, monkeypa
     assert fractions == sorted(fractions) and fractions[-1] == 1.0
 
 
+class GatedPieces:
+    """The compiled kernel's row pieces, recorded by the strip they rate (the strips' z
+    arrays, registered by index); the pieces of gated strips wait until the module's
+    ``wait`` is called (rating's cancel and error path; at most 10 s), so that which pieces
+    begin before a cancel does not depend on the machine's speed."""
+
+    def __init__(self, monkeypatch):
+        import threading
+
+        from terrain_sketch.core import rating_numba
+
+        self.strip_of, self.begun, self.gated = {}, [], set()
+        self.gate = threading.Event()
+        self.before_piece = None  # called with (strip, start, stop, rows) before each piece
+        real, real_wait = rating_numba.rate_rows_into, rating.wait
+
+        def piece(z, valid, spacing, z_factor, metric, start, stop, out):
+            strip = self.strip_of[id(z)]
+            self.begun.append(strip)
+            if self.before_piece is not None:
+                self.before_piece(strip, start, stop, z.shape[0])
+            if strip in self.gated:
+                self.gate.wait(timeout=10.0)  # (a bound, so that a broken rate_strips fails)
+            return real(z, valid, spacing, z_factor, metric, start, stop, out)
+
+        def opening_wait(futures, *args, **kwargs):
+            self.gate.set()
+            return real_wait(futures, *args, **kwargs)
+
+        monkeypatch.setattr(rating_numba, "rate_rows_into", piece)
+        monkeypatch.setattr(rating, "wait", opening_wait)
+        monkeypatch.setattr(rating, "PIECE_CELLS", 8 * 100)  # 64 rows: 8 pieces a strip
+
+    def strips(self, count, log, fail_at=None):
+        """``count`` strips of 64 x 100 made as asked for (no other reference to them), each
+        logged ("taken", k) when taken and ("rated", k) when handed on rated."""
+        rng = np.random.default_rng(8)
+        for k in range(count):
+            if k == fail_at:
+                raise OSError(f"strip {k} unreadable")
+            z = rng.random((64, 100))
+            self.strip_of[id(z)] = k
+            log.append(("taken", k))
+            yield 0, z, None, 1.0, lambda r, k=k: log.append(("rated", k))
+
+
 def test_rate_strips_takes_the_next_strip_before_this_one_ends(monkeypatch):
     """On two threads with the compiled kernel, the next strip is taken (read, checked by the
-    caller) while this one is rated: the caller's work between strips leaves no thread
-    idle.  A cancel drops what is queued: no strip is rated or handed on after it, and
-    nothing runs on."""
-    import time
+    caller) before this one's last piece is rated: the caller's work between strips leaves
+    no thread idle.  A strip's arrays are let go once it is rated, before the strip after
+    next is taken."""
+    import threading
+    import weakref
 
-    from terrain_sketch.core import rating_numba
+    pieces = GatedPieces(monkeypatch)
+    log, taken = [], {k: threading.Event() for k in range(6)}
+    last_waited = {}
 
-    if rating.available_cores() < 2:
-        pytest.skip("one core: the rating runs on the caller's thread")
-    running, pieces = [], []
-    real = rating_numba.rate_rows_into
+    def before_piece(strip, start, stop, rows):
+        if stop == rows and strip + 1 in taken:  # a strip's last piece
+            last_waited[strip] = taken[strip + 1].wait(timeout=2.0)
 
-    def slow(*args):
-        running.append(1)
-        pieces.append(1)
-        try:
-            time.sleep(0.003)
-            return real(*args)
-        finally:
-            running.pop()
-
-    monkeypatch.setattr(rating_numba, "rate_rows_into", slow)
-    monkeypatch.setattr(rating, "PIECE_CELLS", 8 * 100)
-    rng = np.random.default_rng(8)
-    zs = [rng.random((64, 100)) for _ in range(6)]
-    events = []
+    pieces.before_piece = before_piece
+    alive = []
 
     def strips():
-        for k, z in enumerate(zs):
-            # while the strip before is rated, some of its pieces are still to run
-            events.append(("taken", k, len(pieces)))
-            yield 0, z, None, 1.0, lambda r, k=k: events.append(("rated", k, len(pieces)))
+        for item in pieces.strips(6, log):
+            k = len(alive)
+            taken[k].set()
+            if k >= 2:  # strip k - 2, rated, is no longer held by anyone
+                assert alive[k - 2]() is None
+            alive.append(weakref.ref(item[1]))
+            yield item
 
     rating.rate_strips(strips(), 6 * 6400, kernel="numba", threads=2)
-    taken = {k: n for what, k, n in events if what == "taken"}
-    rated = {k: n for what, k, n in events if what == "rated"}
-    assert sorted(rated) == list(range(6))
-    for k in range(1, 6):  # strip k taken before strip k - 1 was fully rated
-        assert taken[k] < rated[k - 1]
-    # a cancel at the third progress report: the pieces queued of both strips taken (8 each)
-    # are dropped, those begun have ended when it comes out
-    events.clear()
-    pieces.clear()
-    calls = []
+    assert [k for what, k in log if what == "rated"] == list(range(6))
+    # each strip's last piece found the next strip taken, not waiting for it in vain
+    assert last_waited == {k: True for k in range(5)}
+
+
+def test_rate_strips_cancel_drops_the_queued_strip(monkeypatch):
+    """A cancel (progress returning False) drops the pieces not yet begun, of the strip
+    rated and of the one queued behind it; no strip is handed on; those begun have ended
+    when it comes out."""
+    pieces = GatedPieces(monkeypatch)
+    pieces.gated = {1}  # strip 0 runs free; strip 1's pieces wait for the cancel
+    calls, log = [], []
+
+    def progress(fraction):  # cancels at the second report: two of strip 0's pieces rated
+        calls.append(fraction)
+        return len(calls) < 2
+
     with pytest.raises(rating.Cancelled):
-        rating.rate_strips(strips(), 6 * 6400, kernel="numba", threads=2,
-                           progress=lambda f: calls.append(f) or len(calls) < 3)
-    assert running == [] and len(pieces) < 8
-    assert [k for what, k, _ in events if what == "rated"] == []
-    assert len([1 for what, _, _ in events if what == "taken"]) == 2
-    done = len(pieces)
-    time.sleep(0.05)
-    assert len(pieces) == done
+        rating.rate_strips(pieces.strips(6, log), 6 * 6400, progress=progress,
+                           kernel="numba", threads=2)
+    assert [k for what, k in log if what == "taken"] == [0, 1]
+    assert [k for what, k in log if what == "rated"] == []
+    # of strip 1's eight pieces, at most the two that two threads could begin ran
+    assert pieces.begun.count(1) <= 2
 
 
 @pytest.mark.parametrize("where", ["strips", "rated"])
 def test_rate_strips_raises_the_callers_error_and_stops(where, monkeypatch):
     """An error of the caller's (its strips, say an unreadable strip, or its rated, say a
-    full disk) comes out of rate_strips as it is, with the pieces queued dropped and none
-    left running."""
-    import time
+    full disk) comes out of rate_strips as it is, with the pieces of the strip queued behind
+    dropped (at most the two begun by two threads ran)."""
+    pieces = GatedPieces(monkeypatch)
+    queued = 1 if where == "strips" else 2  # the strip queued when the error comes
+    pieces.gated = {queued}
+    log = []
 
-    from terrain_sketch.core import rating_numba
+    def rated_failing(strips):
+        for axis, z, valid, spacing, rated in strips:
+            k = pieces.strip_of[id(z)]
+            yield axis, z, valid, spacing, (
+                lambda r, rated=rated, k=k: (rated(r), k == 1 and 1 / 0))
 
-    if rating.available_cores() < 2:
-        pytest.skip("one core: the rating runs on the caller's thread")
-    running, pieces = [], []
-    real = rating_numba.rate_rows_into
+    strips = pieces.strips(4, log, fail_at=2 if where == "strips" else None)
+    if where == "rated":
+        strips = rated_failing(strips)
+    with pytest.raises(OSError if where == "strips" else ZeroDivisionError):
+        rating.rate_strips(strips, 4 * 6400, kernel="numba", threads=2)
+    assert [k for what, k in log if what == "rated"] == ([0] if where == "strips" else [0, 1])
+    assert pieces.begun.count(queued) <= 2
+    assert queued + 1 not in pieces.begun
 
-    def slow(*args):
-        running.append(1)
-        pieces.append(1)
-        try:
-            time.sleep(0.003)
-            return real(*args)
-        finally:
-            running.pop()
 
-    monkeypatch.setattr(rating_numba, "rate_rows_into", slow)
-    monkeypatch.setattr(rating, "PIECE_CELLS", 8 * 100)
-    rng = np.random.default_rng(9)
-    rated = []
+def test_a_list_of_parts_is_queued_whole():
+    """_numba_in_chunks queues every piece of a list of parts (a DEM of one strip) before the
+    first part is finished, so that the threads rate on while the caller waits for the
+    writer; an iterable (rate_strips) is taken one part ahead."""
+    from concurrent.futures import Future
 
-    def strips():
-        for k in range(4):
-            if where == "strips" and k == 2:
-                raise OSError("strip 2 unreadable")
-            yield 0, rng.random((64, 100)), None, 1.0, lambda r, k=k: (
-                rated.append(k), where == "rated" and k == 1 and 1 / 0)
+    class Pool:  # runs each piece when submitted, recording the order
+        def __init__(self):
+            self.submitted = []
 
-    error = OSError if where == "strips" else ZeroDivisionError
-    with pytest.raises(error):
-        rating.rate_strips(strips(), 4 * 6400, kernel="numba", threads=2)
-    assert rated == ([0] if where == "strips" else [0, 1])
-    # of the 8 pieces a strip, those of the strip queued behind were dropped, not rated
-    assert running == [] and len(pieces) < (8 + 8 if where == "strips" else 2 * 8 + 8)
+        def submit(self, piece):
+            self.submitted.append(piece)
+            future = Future()
+            future.set_result(piece())
+            return future
+
+    def parts(pool, seen):
+        return [(10, [lambda: None] * 3,
+                 lambda i=i: seen.append((i, len(pool.submitted)))) for i in range(4)]
+
+    pool, seen = Pool(), []
+    rating._numba_in_chunks(parts(pool, seen), None, 2, pool=pool)
+    assert seen == [(i, 12) for i in range(4)]
+    pool, seen = Pool(), []
+    rating._numba_in_chunks(iter(parts(pool, seen)), None, 2, pool=pool, total=40)
+    assert seen == [(0, 6), (1, 9), (2, 12), (3, 12)]
