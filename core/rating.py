@@ -463,12 +463,12 @@ def _numba_in_chunks(parts, progress, threads, pool=None, total=None):
     the writer), or, ``total`` given (their cells), any iterable of parts, taken one ahead:
     the next part is taken, and its pieces queued, while the part before is rated, so that
     the threads go on rating while this thread makes it (rate_strips: reads and checks a
-    strip).  finished()
-    (if not None) is called, and progress reported, in this thread as each part is rated,
-    in order.  The kernel releases the GIL; each profile is rated on its own, so the ratings
-    are the same bit for bit on any number of threads.  A cancel (progress returning False)
-    or an error (of the kernel, of finished() or of ``parts``) drops the pieces not yet
-    begun and waits for the others.  pool: a thread_pool's (None: one for this call)."""
+    strip).  finished() (if not None) is called, and progress reported, in this thread as
+    each part is rated, in order.  The kernel releases the GIL; each profile is rated on its
+    own, so the ratings are the same bit for bit on any number of threads.  A cancel
+    (progress returning False) or an error (of the kernel, of finished() or of ``parts``)
+    drops the pieces not yet begun and waits for the others.  pool: a thread_pool's (None:
+    one for this call)."""
     listed = total is None
     if listed:
         parts = list(parts)
