@@ -121,20 +121,33 @@ def rate_columns(z, valid=None, metric=AREA, spacing=1.0, z_factor=1.0, progress
     row to the last, ``spacing`` (one value) apart: rate_profiles(z.T, ...).T, without
     transposed copies of the grid in the compiled kernel.  Returns a C-contiguous array of
     z's shape."""
-    spacing = np.asarray(spacing, dtype=np.float64)
-    if spacing.ndim != 0:
-        raise ValueError("the spacing of columns must be a single value")
+    spacing = _column_spacing(spacing)
     kernel = choose_kernel(kernel)
     if kernel != "numba":
         return np.ascontiguousarray(rate_profiles(
             np.asarray(z).T, None if valid is None else np.asarray(valid).T, metric, spacing,
             z_factor, progress, chunk_cells, kernel, threads, pool).T)
-    z, valid, _ = _prepare(z, valid, 1.0, metric, z_factor)
-    _check_spacing(spacing)
+    z, valid, spacing = _prepare_columns(z, valid, spacing, metric, z_factor)
     out = np.empty(z.shape)
-    _numba_in_chunks(_numba_column_tasks(z, valid, float(spacing), metric, float(z_factor), out,
+    _numba_in_chunks(_numba_column_tasks(z, valid, spacing, metric, float(z_factor), out,
                                          chunk_cells), progress, _threads(threads), pool)
     return out
+
+
+def _column_spacing(spacing):
+    """The one spacing of columns as a float64 array of no dimension, or ValueError."""
+    spacing = np.asarray(spacing, dtype=np.float64)
+    if spacing.ndim != 0:
+        raise ValueError("the spacing of columns must be a single value")
+    return spacing
+
+
+def _prepare_columns(z, valid, spacing, metric, z_factor):
+    """_prepare for rating the columns of z: (z, valid, their one spacing as a float)."""
+    spacing = _column_spacing(spacing)
+    z, valid, _ = _prepare(z, valid, 1.0, metric, z_factor)
+    _check_spacing(spacing)
+    return z, valid, float(spacing)
 
 
 @contextlib.contextmanager
@@ -207,17 +220,13 @@ def _numba_strip(axis, z, valid, spacing, metric, z_factor, rated):
     """One part (see _numba_in_chunks) rating the rows (axis 0) or columns (axis 1) of a
     strip with the compiled kernel; its finished() calls rated(ratings)."""
     if axis:
-        spacing = np.asarray(spacing, dtype=np.float64)
-        if spacing.ndim != 0:
-            raise ValueError("the spacing of columns must be a single value")
-        _check_spacing(spacing)
-        z, valid, _ = _prepare(z, valid, 1.0, metric, z_factor)
-        make, n_profiles, spacing = _numba_column_tasks, z.shape[1], float(spacing)
+        z, valid, spacing = _prepare_columns(z, valid, spacing, metric, z_factor)
+        make = _numba_column_tasks
     else:
         z, valid, spacing = _prepare(z, valid, spacing, metric, z_factor)
-        make, n_profiles = _numba_row_tasks, z.shape[0]
+        make = _numba_row_tasks
     out = np.empty(z.shape)
-    parts = make(z, valid, spacing, metric, z_factor, out, None, max(1, n_profiles))
+    parts = make(z, valid, spacing, metric, z_factor, out, None, max(1, z.shape[axis]))
     pieces = [piece for _, part_pieces, _ in parts for piece in part_pieces]
     return out.size, pieces, lambda: rated(out)
 
