@@ -375,7 +375,7 @@ def rate(dem_input, metric, feedback, progress_range=(0.0, 100.0)):
     """Row and column ratings of the DEM with ``metric``; progress within ``progress_range``."""
     low, high = progress_range
     kernel = rating_input.rating_kernel(feedback)
-    threads = rating_input.rating_threads(feedback)
+    threads = rating_input.rating_threads(feedback, kernel)
 
     def progress(fraction):
         feedback.setProgress(low + (high - low) * fraction)

@@ -161,7 +161,7 @@ class RateCells(TerrainSketchAlgorithm):
         feedback.pushInfo(self.tr("Metric: {0}; z factor {1:g}.")
                           .format(METRIC_KEYS[metric], z_factor))
         kernel = rating_input.rating_kernel(feedback)
-        threads = rating_input.rating_threads(feedback)
+        threads = rating_input.rating_threads(feedback, kernel)
 
         cells = info.width * info.height
         problem = outputs.free_space_problem(self.OUTPUT, destination,

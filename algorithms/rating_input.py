@@ -93,14 +93,15 @@ def _positive_int(value):
     return number if number > 0 else None
 
 
-def rating_threads(feedback):
-    """How many threads rate profiles at once, logged with where the number came from.
+def rating_threads(feedback, kernel):
+    """How many threads rate profiles at once, logged with where the number came from (and,
+    for the NumPy kernel, that the shares but one run in forked processes where they can).
 
     $TERRAIN_SKETCH_THREADS if set; else QGIS's Processing setting "Max Threads"; else the
     default QGIS gives that setting, its global thread limit (QgsApplication.maxThreads(),
     Settings > Options > Rendering), unless that is "all"; else every core.  Never more than
     the cores this process may use."""
-    from ..core import rating
+    from ..core import forking, rating
 
     asked = os.environ.get(rating.THREADS_VARIABLE)
     if asked:
@@ -121,4 +122,9 @@ def rating_threads(feedback):
     running = rating.threads_that_run(threads)
     feedback.pushInfo(tr("Rating on {0} thread(s) of {1} core(s) ({2} asks for {3}).").format(
         running, rating.available_cores(), source, threads))
+    if kernel == "numpy" and running > 1 and forking.available():
+        feedback.pushInfo(tr(
+            "The NumPy kernel runs each share of the profiles but the first in a forked "
+            "process: threads would share Python's lock ({0}=0 keeps them).").format(
+                forking.VARIABLE))
     return running

@@ -210,7 +210,7 @@ class Sketch(TerrainSketchAlgorithm):
                                                               metric, feedback, z_factor)
         else:
             kernel = rating_input.rating_kernel(steps)
-            threads = rating_input.rating_threads(steps)
+            threads = rating_input.rating_threads(steps, kernel)
 
             def rating_progress(fraction):
                 steps.setProgress(100.0 * fraction)

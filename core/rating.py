@@ -35,6 +35,7 @@ from concurrent.futures import ThreadPoolExecutor, wait
 
 import numpy as np
 
+from . import forking
 from .errors import Cancelled
 
 AREA, DISTANCE, DOUGLAS_PEUCKER = 0, 1, 2
@@ -57,6 +58,13 @@ THREADS_VARIABLE = "TERRAIN_SKETCH_THREADS"
 # profiles of 2000 cells took 2.1 times as long on two threads as on one, 1000 of 1000 cells
 # 1.2 times, 2000 of 1000 cells 0.73-0.88 times (docs/performance.md, "Threads").
 MIN_PROFILES_PER_THREAD = 1000
+# Where it can (Linux), the NumPy kernel runs each share of a chunk but one in a forked
+# process instead (core/forking.py): no GIL is shared, so two shares of 1000 x 1000 ran 1.9
+# times as fast as one.  A fork costs 2 ms here, 7 ms in a process with QGIS loaded; two
+# shares gained nothing at 45,000 cells, 1.13x at 80,000, 1.58x at 500,000 (docs/performance.md,
+# "The NumPy kernel on two cores"): a share takes at least this many profiles and cells.
+MIN_PROFILES_PER_PROCESS = 64
+MIN_CELLS_PER_PROCESS = 100_000
 THREAD_NAME = "terrain-sketch-rating"
 
 
@@ -541,13 +549,14 @@ def _numba_in_chunks(parts, progress, threads, pool=None, total=None):
 
 
 def _numpy_rows(z, valid, spacing, z_factor, metric, report, threads, pool=None):
-    """The NumPy kernel on the rows of one chunk, split between ``threads`` threads.
+    """The NumPy kernel on the rows of one chunk, split into ``threads`` shares run at once.
 
-    Each thread advances its own share of the profiles in lockstep; NumPy releases the GIL
-    inside its loops, so the shares run at once.  Profiles do not depend on each other, so the
-    ratings are those of one thread, bit for bit.  report(fraction) is called from this
-    thread only; when it raises (a cancel) the workers stop at their next step.  pool: a
-    thread_pool's (None: one for this call)."""
+    Where it can (forking.available(): Linux), each share but the first runs in a forked
+    process, since threads hand the GIL to each other at each NumPy call; elsewhere in
+    threads, NumPy releasing the GIL inside its loops.  Profiles do not depend on each other,
+    so the ratings are those of one share, bit for bit.  report(fraction) is called from this
+    thread only; when it raises (a cancel) the children are killed, the threads stop at their
+    next step.  pool: a thread_pool's (None: one for this call)."""
     def rate(rows, progress):
         if metric == DOUGLAS_PEUCKER:
             return _douglas_peucker(z[rows], valid[rows], spacing[rows], z_factor, progress)
@@ -555,10 +564,19 @@ def _numpy_rows(z, valid, spacing, z_factor, metric, report, threads, pool=None)
                             progress)
 
     n_rows = z.shape[0]
-    parts = max(1, min(threads, n_rows // MIN_PROFILES_PER_THREAD))
-    if parts == 1:
+    forked = forking.available()
+    if forked:
+        parts = min(threads, n_rows // MIN_PROFILES_PER_PROCESS, z.size // MIN_CELLS_PER_PROCESS)
+    else:
+        parts = min(threads, n_rows // MIN_PROFILES_PER_THREAD)
+    if parts <= 1:
         return rate(slice(None), report)
     bounds = np.linspace(0, n_rows, parts + 1).round().astype(int)
+    if forked:
+        shares = [((stop - start, z.shape[1]),
+                   lambda progress, rows=slice(start, stop): rate(rows, progress))
+                  for start, stop in zip(bounds[:-1], bounds[1:])]
+        return np.concatenate(forking.run(shares, report))
     fractions = [0.0] * parts
     stop = threading.Event()
 

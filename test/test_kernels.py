@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from terrain_sketch.core import rating
+from terrain_sketch.core import forking, rating
 
 numba = pytest.importorskip("numba", reason="the numba kernel needs numba (python3-numba)")
 
@@ -137,7 +137,8 @@ def test_threads_give_the_same_bits(kernel, metric, monkeypatch):
     """Rows, columns and chunks rated on several threads: each profile is rated on its own,
     so the ratings are the same bit for bit whatever the number of threads (the NumPy kernel
     splits a chunk between threads from MIN_PROFILES_PER_THREAD profiles each, made small
-    here so that chunks of 115 profiles are split too)."""
+    here so that chunks of 115 profiles are split too; forked shares: test_forking.py)."""
+    monkeypatch.setenv(forking.VARIABLE, "0")  # threads, not forked processes
     monkeypatch.setattr(rating, "MIN_PROFILES_PER_THREAD", 16)
     rng = np.random.default_rng(2000 + metric)
     z = np.cumsum(rng.integers(-2, 3, (260, 210)), axis=1).astype(float)
@@ -156,9 +157,10 @@ def test_numpy_threads_are_used_and_cancelled(monkeypatch):
     """The NumPy kernel runs a chunk on several threads when each gets at least
     MIN_PROFILES_PER_THREAD profiles (fewer, on the caller's thread: two threads would be
     slower), and a cancel from the progress callback (called in the caller's thread only)
-    stops them all."""
+    stops them all (where forking is off: test_forking.py has the forked shares)."""
     import threading
 
+    monkeypatch.setenv(forking.VARIABLE, "0")
     seen = set()
     real = rating._visvalingam
 
@@ -301,6 +303,7 @@ def test_a_thread_pool_serves_calls_in_a_row(kernel, monkeypatch):
 
     if rating.available_cores() < 2:
         pytest.skip("one core: the rating runs on the caller's thread")
+    monkeypatch.setenv(forking.VARIABLE, "0")  # the NumPy kernel's threads, not its forks
     monkeypatch.setattr(rating, "MIN_PROFILES_PER_THREAD", 16)  # split these small strips
     monkeypatch.setattr(rating, "PIECE_CELLS", 8 * 120)
     started, running = [], []

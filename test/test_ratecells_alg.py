@@ -14,6 +14,7 @@ import pytest
 from osgeo import gdal, osr
 
 import terrain_sketch.algorithms.rate_cells as rate_cells
+import terrain_sketch.core.forking as forking
 import terrain_sketch.core.rating as rating
 from terrain_sketch.core.errors import Cancelled
 
@@ -751,6 +752,7 @@ def test_threads_setting_and_identical_ratings(run_alg, write_dem, tmp_path, mon
     if kernel == "numba":
         pytest.importorskip("numba")
     monkeypatch.setenv(rating.KERNEL_VARIABLE, kernel)
+    monkeypatch.setenv(forking.VARIABLE, "0")  # the NumPy kernel's threads (forks: below)
     monkeypatch.setattr(rating, "MIN_PROFILES_PER_THREAD", 8)  # split even this small DEM
     z = terrain(90, 70, seed=21)
     z[10:14, 20] = -9999
@@ -788,6 +790,7 @@ def test_strips_share_their_rating_threads(run_alg, write_dem, tmp_path, monkeyp
     monkeypatch.setenv(rating.KERNEL_VARIABLE, kernel)
     monkeypatch.setattr(rate_cells, "STRIP_CELLS", 24 * 60)  # 24 rows or columns a strip
     monkeypatch.setattr(rate_cells, "MIN_STRIP_PROFILES", 1)
+    monkeypatch.setenv(forking.VARIABLE, "0")  # the NumPy kernel's threads (forks: below)
     monkeypatch.setattr(rating, "MIN_PROFILES_PER_THREAD", 8)  # split even these strips
     monkeypatch.setattr(rating, "PIECE_CELLS", 8 * 60)
     z = terrain(96, 60, seed=8)
@@ -809,6 +812,47 @@ def test_strips_share_their_rating_threads(run_alg, write_dem, tmp_path, monkeyp
         written[threads] = read_ratings(tmp_path / f"r{threads}.tif")[:2]
     for a, b in zip(written["1"], written["2"]):
         np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
+
+
+def test_numpy_shares_run_in_forked_processes(run_alg, write_dem, tmp_path, monkeypatch):
+    """With the NumPy kernel on two threads, each share but the first is rated in a forked
+    process (the log says so, and how to keep threads), the ratings those of one thread bit for
+    bit; TERRAIN_SKETCH_FORK=0 forks nothing and says nothing of it."""
+    if not forking.available() or rating.available_cores() < 2:
+        pytest.skip("forked shares need Linux and two cores")
+    monkeypatch.setenv(rating.KERNEL_VARIABLE, "numpy")
+    monkeypatch.setattr(rating, "MIN_CELLS_PER_PROCESS", 1000)  # split even this small DEM
+    monkeypatch.setattr(rating, "MIN_PROFILES_PER_PROCESS", 8)
+    forks = []
+    real_fork = os.fork
+
+    def recording_fork():
+        pid = real_fork()
+        if pid:
+            forks.append(pid)
+        return pid
+
+    monkeypatch.setattr(forking.os, "fork", recording_fork)
+    z = terrain(90, 70, seed=22)
+    z[30:33, 40] = -9999
+    dem = write_dem(tmp_path / "dem.tif", z, (0, 30, 0, 0, 0, -30), 32611, -9999)
+    written, said = {}, {}
+    for threads, fork in (("1", "1"), ("2", "1"), ("2", "0")):
+        monkeypatch.setenv(rating.THREADS_VARIABLE, threads)
+        monkeypatch.setenv(forking.VARIABLE, fork)
+        feedback = _Log()
+        forks.clear()
+        run_alg(dem, tmp_path / f"r{threads}{fork}.tif", feedback=feedback)
+        said[threads + fork] = [line for line in feedback.lines if "forked process" in line]
+        assert len(forks) == (threads == "2" and fork == "1")
+        written[threads + fork] = read_ratings(tmp_path / f"r{threads}{fork}.tif")[:2]
+    assert said["11"] == said["20"] == []
+    assert said["21"] == [
+        "The NumPy kernel runs each share of the profiles but the first in a forked process: "
+        "threads would share Python's lock (TERRAIN_SKETCH_FORK=0 keeps them)."]
+    for key in ("21", "20"):
+        for a, b in zip(written["11"], written[key]):
+            np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
 
 
 def test_threads_from_qgis_settings(run_alg, write_dem, tmp_path, monkeypatch):
