@@ -2,7 +2,8 @@
 by side with PyPI peers in one run (issue 15).  Part of ``make bench``.
 
 Sections (each figure the best of several runs taken in turn, so that a slow spell of a shared
-machine falls on all of them; wall time, and the process's CPU time where threads matter):
+machine falls on all of them; wall time, and where threads matter the CPU time of the process
+and of its forked children):
   E1. ratecells, 1000 x 1000 DEM, numba and NumPy kernels, against PyPI ``simplification``
       simplifying the same 2000 profiles (rows and columns) at one tolerance;
   E2. threads: ratecells and the kernels alone on one thread and on every core, and whether
@@ -46,6 +47,13 @@ EPSG = 32619
 KEYS = ("POS_PARALLEL", "POS_ORTHOGONAL", "NEG_ORTHOGONAL", "NEG_PARALLEL")
 
 
+def cpu_seconds():
+    """CPU time of this process and of its children that have ended: the NumPy kernel rates
+    shares in forked children, whose time time.process_time() leaves out."""
+    times = os.times()
+    return times.user + times.system + times.children_user + times.children_system
+
+
 # ---------------------------------------------------------------------------------- QGIS
 
 def start_qgis():
@@ -76,9 +84,9 @@ def run_alg(algorithm, parameters, env=None, log=None):
     saved = {key: os.environ.get(key) for key in (env or {})}
     os.environ.update(env or {})
     try:
-        wall, cpu = time.perf_counter(), time.process_time()
+        wall, cpu = time.perf_counter(), cpu_seconds()
         processing.run(algorithm, parameters, feedback=Feedback())
-        return time.perf_counter() - wall, time.process_time() - cpu
+        return time.perf_counter() - wall, cpu_seconds() - cpu
     finally:
         for key, value in saved.items():
             if value is None:
@@ -185,10 +193,10 @@ def e1_ratecells(ctx):
                [np.ascontiguousarray(np.column_stack((x, p))) for p in dem.T]
 
     def peer():
-        wall, cpu = time.perf_counter(), time.process_time()
+        wall, cpu = time.perf_counter(), cpu_seconds()
         for coords in profiles:
             simplify_coords_vw_idx(coords, 1000.0 * SPACING)
-        return time.perf_counter() - wall, time.process_time() - cpu
+        return time.perf_counter() - wall, cpu_seconds() - cpu
 
     out = Path(ctx["tmp"])
     runs = {"peer": peer}
@@ -213,7 +221,7 @@ def e1_ratecells(ctx):
 
 
 def e2_threads(ctx):
-    from terrain_sketch.core import rating
+    from terrain_sketch.core import forking, rating
     cores = rating.available_cores()
     out = Path(ctx["tmp"])
     dem = ctx["dem_array"]
@@ -226,10 +234,10 @@ def e2_threads(ctx):
                 {"TERRAIN_SKETCH_KERNEL": k, "TERRAIN_SKETCH_THREADS": str(t)}))
 
             def kernel_alone(k=kernel, t=threads):
-                wall, cpu = time.perf_counter(), time.process_time()
+                wall, cpu = time.perf_counter(), cpu_seconds()
                 rating.rate_dem(dem, row_spacing=SPACING, col_spacing=SPACING, kernel=k,
                                 threads=t)
-                return time.perf_counter() - wall, time.process_time() - cpu
+                return time.perf_counter() - wall, cpu_seconds() - cpu
             runs[(kernel, threads, "kernel")] = kernel_alone
     repeat = 2 * ctx["repeat"] - 1  # the machine's speed changes within a round: more
     best = in_turn(runs, repeat)
@@ -250,7 +258,10 @@ def e2_threads(ctx):
                             " (target >= 1.7x)")
                     if what == "ratecells":
                         note += "; ratings bit-identical" if same else "; RATINGS DIFFER"
-                line(f"{what} {kernel}, {threads} thread(s)", wall, one, note, cpu=cpu)
+                unit = "thread(s)"
+                if kernel == "numpy" and threads > 1 and forking.available():
+                    unit = "processes"  # core/forking.py
+                line(f"{what} {kernel}, {threads} {unit}", wall, one, note, cpu=cpu)
     if cores < 2 or "numba" not in bench_rating.kernels():
         return
     print(f"  the machine's ceiling, best of {repeat} in turn (no Terrain Sketch code):")
@@ -466,9 +477,9 @@ def e4_sketch(ctx):
         import ridge_map  # noqa: F401
 
         def peer():
-            wall, cpu = time.perf_counter(), time.process_time()
+            wall, cpu = time.perf_counter(), cpu_seconds()
             bench_rating.ridge_map_svg(ctx["dem_array"], out / "ridge_map.svg")
-            return time.perf_counter() - wall, time.process_time() - cpu
+            return time.perf_counter() - wall, cpu_seconds() - cpu
         runs["peer"] = peer
     except ImportError:
         pass
