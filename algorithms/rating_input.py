@@ -95,7 +95,7 @@ def _positive_int(value):
 
 def rating_threads(feedback, kernel):
     """How many threads rate profiles at once, logged with where the number came from (and,
-    for the NumPy kernel, that the shares but one run in forked processes where they can).
+    for the NumPy kernel, that large chunks are rated in forked processes where they can).
 
     $TERRAIN_SKETCH_THREADS if set; else QGIS's Processing setting "Max Threads"; else the
     default QGIS gives that setting, its global thread limit (QgsApplication.maxThreads(),
@@ -124,7 +124,8 @@ def rating_threads(feedback, kernel):
         running, rating.available_cores(), source, threads))
     if kernel == "numpy" and running > 1 and forking.available():
         feedback.pushInfo(tr(
-            "The NumPy kernel runs each share of the profiles but the first in a forked "
-            "process: threads would share Python's lock ({0}=0 keeps them).").format(
-                forking.VARIABLE))
+            "The NumPy kernel rates each chunk of profiles of {0} cells or more in up to {1} "
+            "processes at once, this one and forked copies of it: threads would share "
+            "Python's lock ({2}=0 keeps them).").format(
+                2 * rating.MIN_CELLS_PER_PROCESS, running, forking.VARIABLE))
     return running

@@ -12,9 +12,11 @@ child of a process with threads may crash in system libraries; callers use threa
 import gc
 import mmap
 import os
+import re
 import select
 import signal
 import sys
+import threading
 import warnings
 
 import numpy as np
@@ -23,8 +25,17 @@ import numpy as np
 VARIABLE = "TERRAIN_SKETCH_FORK"
 # How often a parent waiting for its children reports progress (and so sees a cancel).
 POLL_SECONDS = 0.05
-# Signals whose handlers (QGIS's crash handler among them) a child must not run.
-_DEFAULT_SIGNALS = ("SIGSEGV", "SIGBUS", "SIGFPE", "SIGILL", "SIGABRT", "SIGTERM", "SIGINT")
+# Signals whose handlers (QGIS's crash handler among them: qgis/src/app/main.cpp) a child
+# must not run.
+_DEFAULT_SIGNALS = ("SIGSEGV", "SIGBUS", "SIGFPE", "SIGILL", "SIGABRT", "SIGTERM", "SIGINT",
+                    "SIGQUIT", "SIGSYS", "SIGTRAP", "SIGXCPU", "SIGXFSZ")
+# The byte a child writes once its share is in shared memory: its exit status may be lost
+# (SIGCHLD ignored, or another handler reaping it), this byte is not.
+_DONE = b"1"
+# Held from making a child's pipe until the parent has closed the child's end of it: a fork
+# on another thread in between would give that child this one's end, and this one's end of
+# file would wait for both.
+_FORKING = threading.Lock()
 
 
 def available():
@@ -67,13 +78,13 @@ def run(shares, report):
     finally:
         for child in children:
             if child is not None:
-                child.kill()
+                child.kill()  # never raises: every child is reaped
 
 
 class _Child:
     """A forked child computing one share into ``memory``; ``done`` is the read end of a
     pipe that only the child holds open for writing, so it reads as ended once the child has
-    exited, however it did."""
+    exited, however it did, having written _DONE if its share is in ``memory``."""
 
     def __init__(self, pid, done, memory, shape):
         self.pid, self.done, self.memory, self.shape = pid, done, memory, shape
@@ -81,25 +92,34 @@ class _Child:
     def wait(self, report):
         """The share's array, or None if the child failed; report() is called every
         POLL_SECONDS while it runs."""
-        while not select.select([self.done], [], [], POLL_SECONDS)[0]:
+        poll = select.poll()  # not select.select: it cannot wait on descriptors from 1024
+        poll.register(self.done, select.POLLIN | select.POLLHUP)
+        while not poll.poll(int(POLL_SECONDS * 1000)):
             report()
-        while os.read(self.done, 4096):
-            pass
-        _, status = os.waitpid(self.pid, 0)
-        self.pid = None
-        if status != 0:
+        said = b""
+        while True:
+            data = os.read(self.done, 4096)
+            if not data:
+                break
+            said += data
+        self.kill()
+        if said != _DONE:
             return None
         return np.frombuffer(self.memory, dtype=np.float64,
                              count=int(np.prod(self.shape))).reshape(self.shape)
 
     def kill(self):
+        """Kill the child (if it still runs), reap it and close the pipe; never raises."""
         if self.pid is not None:
+            pid, self.pid = self.pid, None
             try:
-                os.kill(self.pid, signal.SIGKILL)
+                os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
-            os.waitpid(self.pid, 0)
-            self.pid = None
+            try:
+                os.waitpid(pid, 0)
+            except ChildProcessError:  # reaped already (SIGCHLD ignored, another handler)
+                pass
         if self.done is not None:
             os.close(self.done)
             self.done = None
@@ -108,34 +128,41 @@ class _Child:
 def _fork(i, shape, work, fractions):
     """A _Child running share i, or None if this process cannot fork now."""
     cells = int(np.prod(shape))
-    memory = mmap.mmap(-1, max(8, 8 * cells))  # anonymous and shared
-    done, finished = os.pipe()
-    try:
-        with warnings.catch_warnings():
-            # Python 3.12 and later warn that a child of a process with threads may deadlock
-            # on a lock another thread held: this child takes none (NumPy only).
-            warnings.simplefilter("ignore", DeprecationWarning)
-            pid = os.fork()
-    except OSError:  # no memory or too many processes: the share runs here
-        os.close(done)
-        os.close(finished)
-        return None
-    if pid == 0:
-        status = 1
+    with _FORKING:
         try:
-            gc.disable()  # a collection would write to, and so copy, every page of objects
-            for name in _DEFAULT_SIGNALS:
-                if hasattr(signal, name):
-                    signal.signal(getattr(signal, name), signal.SIG_DFL)
+            memory = mmap.mmap(-1, max(8, 8 * cells))  # anonymous and shared
+            done, finished = os.pipe()
+        except OSError:  # no memory, too many open files: the share runs here
+            return None
+        try:
+            # Python 3.12 and later warn that a child of a process with threads may deadlock
+            # on a lock another thread held: this child takes none (NumPy only).  A filter
+            # of its own (warnings.catch_warnings would swap the filters of every thread).
+            warnings.filterwarnings("ignore", message=r".*fork\(\)", category=DeprecationWarning,
+                                    module=re.escape(__name__))
+            pid = os.fork()
+        except OSError:  # no memory or too many processes: the share runs here
             os.close(done)
+            os.close(finished)
+            return None
+        if pid == 0:
+            try:
+                gc.disable()  # a collection would write to, and so copy, every page of objects
+                # No warning may reach QGIS's handler (it logs through Qt, whose locks another
+                # thread of the parent may have held at the fork).
+                warnings.simplefilter("ignore")
+                for name in _DEFAULT_SIGNALS:
+                    if hasattr(signal, name):
+                        signal.signal(getattr(signal, name), signal.SIG_DFL)
+                os.close(done)
 
-            def progress(fraction):
-                fractions[i] = fraction
+                def progress(fraction):
+                    fractions[i] = fraction
 
-            result = work(progress)
-            np.frombuffer(memory, dtype=np.float64, count=cells).reshape(shape)[...] = result
-            status = 0
-        finally:
-            os._exit(status)
-    os.close(finished)
+                result = work(progress)
+                np.frombuffer(memory, dtype=np.float64, count=cells).reshape(shape)[...] = result
+                os.write(finished, _DONE)
+            finally:
+                os._exit(0)
+        os.close(finished)
     return _Child(pid, done, memory, shape)

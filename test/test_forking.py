@@ -13,20 +13,31 @@ pytestmark = pytest.mark.skipif(not forking.available(),
                                 reason="forked shares need Linux (and TERRAIN_SKETCH_FORK unset)")
 
 
+class Forks(list):
+    """The pids of the children forked during the test; .failed: how many of them left their
+    share to be run again by the parent."""
+    failed = 0
+
+
 @pytest.fixture()
 def forked_pids(monkeypatch):
-    """The pids of the children forked during the test."""
-    pids = []
-    real_fork = os.fork
+    forks = Forks()
+    real_fork, real_wait = os.fork, forking._Child.wait
 
     def recording_fork():
         pid = real_fork()
         if pid:
-            pids.append(pid)
+            forks.append(pid)
         return pid
 
+    def recording_wait(child, report):
+        result = real_wait(child, report)
+        forks.failed += result is None
+        return result
+
     monkeypatch.setattr(forking.os, "fork", recording_fork)
-    return pids
+    monkeypatch.setattr(forking._Child, "wait", recording_wait)
+    return forks
 
 
 def assert_reaped(pid):
@@ -77,7 +88,8 @@ def test_progress_of_a_child_reaches_report(tmp_path):
     np.testing.assert_array_equal(second, np.ones((2, 2)))
 
 
-def test_a_cancel_kills_and_reaps_the_children(forked_pids):
+def test_a_cancel_kills_and_reaps_the_children(forked_pids, tmp_path):
+    """The children are killed (they never get to write their marker), not waited for."""
     class Cancelled(Exception):
         pass
 
@@ -85,7 +97,8 @@ def test_a_cancel_kills_and_reaps_the_children(forked_pids):
         raise Cancelled()
 
     def slow(progress):
-        time.sleep(120)
+        time.sleep(20)
+        (tmp_path / str(os.getpid())).touch()
         return np.zeros((1, 1))
 
     with pytest.raises(Cancelled):
@@ -94,6 +107,7 @@ def test_a_cancel_kills_and_reaps_the_children(forked_pids):
     assert len(forked_pids) == 2
     for pid in forked_pids:
         assert_reaped(pid)
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize("how", ["raises", "killed"])
@@ -110,7 +124,7 @@ def test_a_failed_child_share_is_run_again_here(forked_pids, how):
     first, second = forking.run([((1, 1), lambda progress: np.zeros((1, 1))),
                                  ((3, 2), fragile)], lambda fraction: None)
     np.testing.assert_array_equal(second, np.full((3, 2), 7.0))
-    assert len(forked_pids) == 1
+    assert len(forked_pids) == 1 and forked_pids.failed == 1
     assert_reaped(forked_pids[0])
 
 
@@ -123,13 +137,58 @@ def test_an_error_everywhere_is_raised_here():
                     lambda fraction: None)
 
 
-def test_no_fork_possible_runs_the_shares_here(monkeypatch):
+@pytest.mark.parametrize("call", ["fork", "pipe"])
+def test_no_fork_possible_runs_the_shares_here(monkeypatch, call):
     def refuse():
-        raise BlockingIOError("Resource temporarily unavailable")
+        raise OSError(24, "Too many open files")
 
-    monkeypatch.setattr(forking.os, "fork", refuse)
+    monkeypatch.setattr(forking.os, call, refuse)
     results = forking.run([pid_share((1, 2)), pid_share((2, 2))], lambda fraction: None)
     assert all(np.all(r == os.getpid()) for r in results)
+
+
+def test_children_reaped_by_someone_else_still_deliver(forked_pids):
+    """With SIGCHLD ignored the system reaps the children itself (os.waitpid then fails):
+    their shares still count, nothing is run twice."""
+    before = signal.signal(signal.SIGCHLD, signal.SIG_IGN)
+    try:
+        results = forking.run([pid_share((1, 2)), pid_share((2, 2))], lambda fraction: None)
+    finally:
+        signal.signal(signal.SIGCHLD, before)
+    assert results[1][0, 0] == forked_pids[0] and forked_pids.failed == 0
+
+
+def test_descriptors_beyond_1024(forked_pids):
+    """A process with many files open (a QGIS project of many layers) still waits for its
+    children (select.select cannot watch a descriptor from 1024 on)."""
+    import resource
+
+    soft, _ = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if soft < 1200:
+        pytest.skip(f"only {soft} open files allowed")
+    opened = []
+    try:
+        while not opened or opened[-1] < 1100:
+            opened.append(os.open(os.devnull, os.O_RDONLY))
+        results = forking.run([pid_share((1, 2)), pid_share((2, 2))], lambda fraction: None)
+    finally:
+        for fd in opened:
+            os.close(fd)
+    assert results[1][0, 0] == forked_pids[0] and forked_pids.failed == 0
+
+
+def test_forked_from_another_thread(forked_pids):
+    """As in the desktop, where an algorithm runs on a task's thread."""
+    import threading
+
+    got = []
+    worker = threading.Thread(target=lambda: got.append(forking.run(
+        [pid_share((1, 2)), pid_share((2, 2))], lambda fraction: None)))
+    worker.start()
+    worker.join(60)
+    (results,) = got
+    assert results[0][0, 0] == os.getpid() and results[1][0, 0] == forked_pids[0]
+    assert forked_pids.failed == 0
 
 
 def test_the_environment_can_turn_forking_off(monkeypatch):
@@ -157,7 +216,7 @@ def test_forked_ratings_are_bit_identical(metric, monkeypatch, forked_pids):
         forked_pids.clear()
         many = rating.rate_dem(z, metric=metric, row_spacing=spacing, col_spacing=30.0,
                                kernel="numpy", threads=threads, chunk_cells=chunk_cells)
-        assert len(forked_pids) == forks
+        assert len(forked_pids) == forks and forked_pids.failed == 0
         for a, b in zip(one, many):
             np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
 
@@ -165,10 +224,16 @@ def test_forked_ratings_are_bit_identical(metric, monkeypatch, forked_pids):
 def test_small_chunks_are_not_forked(forked_pids):
     """Below MIN_PROFILES_PER_PROCESS profiles or MIN_CELLS_PER_PROCESS cells a share, a
     fork costs more than it gains: the chunk is rated here."""
-    z = np.random.default_rng(5).random((40, 50))
-    assert 90 * 50 < 2 * rating.MIN_CELLS_PER_PROCESS
-    rating.rate_dem(z, kernel="numpy", threads=2)
+    rng = np.random.default_rng(5)
+    few_profiles = rng.random((100, 3000))  # 300,000 cells, but 100 profiles
+    few_cells = rng.random((400, 400))  # 400 profiles, but 160,000 cells
+    assert few_profiles.shape[0] < 2 * rating.MIN_PROFILES_PER_PROCESS
+    assert few_cells.size < 2 * rating.MIN_CELLS_PER_PROCESS
+    for z in (few_profiles, few_cells):
+        rating.rate_profiles(z, kernel="numpy", threads=2)
     assert forked_pids == []
+    rating.rate_profiles(np.vstack([few_cells, few_cells]), kernel="numpy", threads=2)
+    assert len(forked_pids) == 1
 
 
 def test_forked_rating_is_cancelled(monkeypatch, forked_pids):

@@ -823,8 +823,8 @@ def test_numpy_shares_run_in_forked_processes(run_alg, write_dem, tmp_path, monk
     monkeypatch.setenv(rating.KERNEL_VARIABLE, "numpy")
     monkeypatch.setattr(rating, "MIN_CELLS_PER_PROCESS", 1000)  # split even this small DEM
     monkeypatch.setattr(rating, "MIN_PROFILES_PER_PROCESS", 8)
-    forks = []
-    real_fork = os.fork
+    forks, failed = [], []
+    real_fork, real_wait = os.fork, forking._Child.wait
 
     def recording_fork():
         pid = real_fork()
@@ -832,7 +832,13 @@ def test_numpy_shares_run_in_forked_processes(run_alg, write_dem, tmp_path, monk
             forks.append(pid)
         return pid
 
+    def recording_wait(child, report):
+        result = real_wait(child, report)
+        failed.append(result is None)
+        return result
+
     monkeypatch.setattr(forking.os, "fork", recording_fork)
+    monkeypatch.setattr(forking._Child, "wait", recording_wait)
     z = terrain(90, 70, seed=22)
     z[30:33, 40] = -9999
     dem = write_dem(tmp_path / "dem.tif", z, (0, 30, 0, 0, 0, -30), 32611, -9999)
@@ -843,13 +849,14 @@ def test_numpy_shares_run_in_forked_processes(run_alg, write_dem, tmp_path, monk
         feedback = _Log()
         forks.clear()
         run_alg(dem, tmp_path / f"r{threads}{fork}.tif", feedback=feedback)
-        said[threads + fork] = [line for line in feedback.lines if "forked process" in line]
+        said[threads + fork] = [line for line in feedback.lines if "forked" in line]
         assert len(forks) == (threads == "2" and fork == "1")
         written[threads + fork] = read_ratings(tmp_path / f"r{threads}{fork}.tif")[:2]
-    assert said["11"] == said["20"] == []
+    assert said["11"] == said["20"] == [] and failed == [False]  # no share rated twice
     assert said["21"] == [
-        "The NumPy kernel runs each share of the profiles but the first in a forked process: "
-        "threads would share Python's lock (TERRAIN_SKETCH_FORK=0 keeps them)."]
+        "The NumPy kernel rates each chunk of profiles of 2000 cells or more in up to 2 "
+        "processes at once, this one and forked copies of it: threads would share Python's "
+        "lock (TERRAIN_SKETCH_FORK=0 keeps them)."]
     for key in ("21", "20"):
         for a, b in zip(written["11"], written[key]):
             np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
