@@ -117,9 +117,11 @@ enter() {  # command... : run inside the chroot with the checkout and ../shared 
         _ "$CHROOT" "$REPO" "$SHARED" "$@"
 }
 
-# The tests that talk to QGIS (the rest is pure NumPy and runs on the host's interpreter).
+# The tests that talk to QGIS (the rest is pure NumPy and runs on the host's interpreter),
+# and those of forking, whose rules change with Python's version (3.13 there, 3.11 here).
 qgis_test_files() {
-    (cd "$REPO" && grep -lE 'qgis_process|terrain_sketch_provider|qgis_processing|qgis_app|from qgis|import qgis' test/test_*.py)
+    (cd "$REPO" && grep -lE 'qgis_process|terrain_sketch_provider|qgis_processing|qgis_app|from qgis|import qgis' test/test_*.py
+     echo test/test_forking.py)
 }
 
 case "${1:-test}" in
