@@ -131,7 +131,10 @@ t = time.perf_counter()
 b.rate(dem, {kernel!r})
 seconds = time.perf_counter() - t
 peak = status("VmHWM")
-print(json.dumps({{"seconds": seconds, "peak_kb": peak, "before_kb": before}}))
+import resource
+child_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss  # forked shares (NumPy)
+print(json.dumps({{"seconds": seconds, "peak_kb": peak, "before_kb": before,
+                  "child_kb": child_kb}}))
 """
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
                          text=True, env=dict(os.environ, PYTHONWARNINGS="ignore"))
@@ -293,6 +296,9 @@ def main():
             print(f"  {kernel:<6} {r['seconds']:7.1f} s (target <= {target} s)   peak RSS "
                   f"{peak:6.0f} MiB = {peak / dem_mb:4.1f}x the DEM (target <= 8x), of which "
                   f"{before:.0f} MiB is the interpreter, libraries and the DEM itself")
+            if r.get("child_kb"):
+                print(f"         and a forked share's process at most {r['child_kb'] / 1024:.0f}"
+                      " MiB (counting the pages it shares with the first, the DEM's among them)")
 
 
 if __name__ == "__main__":

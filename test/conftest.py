@@ -228,3 +228,32 @@ def write_dem():
         return str(path)
 
     return write
+
+
+class _Forks(list):
+    failed = 0
+
+
+@pytest.fixture()
+def forked_children(monkeypatch):
+    """The pids of the children forked during the test (core/forking.py), in order; .failed:
+    how many of them left their share to be rated again by the parent."""
+    from terrain_sketch.core import forking
+
+    forks = _Forks()
+    real_fork, real_wait = os.fork, forking._Child.wait
+
+    def recording_fork():
+        pid = real_fork()
+        if pid:
+            forks.append(pid)
+        return pid
+
+    def recording_wait(child, report):
+        result = real_wait(child, report)
+        forks.failed += result is None
+        return result
+
+    monkeypatch.setattr(forking.os, "fork", recording_fork)
+    monkeypatch.setattr(forking._Child, "wait", recording_wait)
+    return forks

@@ -13,33 +13,6 @@ pytestmark = pytest.mark.skipif(not forking.available(),
                                 reason="forked shares need Linux (and TERRAIN_SKETCH_FORK unset)")
 
 
-class Forks(list):
-    """The pids of the children forked during the test; .failed: how many of them left their
-    share to be run again by the parent."""
-    failed = 0
-
-
-@pytest.fixture()
-def forked_pids(monkeypatch):
-    forks = Forks()
-    real_fork, real_wait = os.fork, forking._Child.wait
-
-    def recording_fork():
-        pid = real_fork()
-        if pid:
-            forks.append(pid)
-        return pid
-
-    def recording_wait(child, report):
-        result = real_wait(child, report)
-        forks.failed += result is None
-        return result
-
-    monkeypatch.setattr(forking.os, "fork", recording_fork)
-    monkeypatch.setattr(forking._Child, "wait", recording_wait)
-    return forks
-
-
 def assert_reaped(pid):
     """pid has ended and been waited for: no such process, not even a zombie."""
     with pytest.raises(ProcessLookupError):
@@ -50,16 +23,16 @@ def pid_share(shape):
     return shape, lambda progress: np.full(shape, float(os.getpid()))
 
 
-def test_shares_run_in_distinct_children_in_order(forked_pids):
+def test_shares_run_in_distinct_children_in_order(forked_children):
     shapes = [(2, 3), (1, 3), (4, 5)]
     results = forking.run([pid_share(shape) for shape in shapes], lambda fraction: None)
     assert [r.shape for r in results] == shapes
     assert results[0][0, 0] == os.getpid()  # the first share runs here
     children = [int(r[0, 0]) for r in results[1:]]
-    assert children == forked_pids and len(set(children)) == 2 and os.getpid() not in children
+    assert children == forked_children and len(set(children)) == 2 and os.getpid() not in children
     for r in results:
         assert np.all(r == r[0, 0])
-    for pid in forked_pids:
+    for pid in forked_children:
         assert_reaped(pid)
 
 
@@ -88,7 +61,7 @@ def test_progress_of_a_child_reaches_report(tmp_path):
     np.testing.assert_array_equal(second, np.ones((2, 2)))
 
 
-def test_a_cancel_kills_and_reaps_the_children(forked_pids, tmp_path):
+def test_a_cancel_kills_and_reaps_the_children(forked_children, tmp_path):
     """The children are killed (they never get to write their marker), not waited for."""
     class Cancelled(Exception):
         pass
@@ -104,14 +77,14 @@ def test_a_cancel_kills_and_reaps_the_children(forked_pids, tmp_path):
     with pytest.raises(Cancelled):
         forking.run([((1, 1), lambda progress: np.zeros((1, 1))), ((1, 1), slow),
                      ((1, 1), slow)], report)
-    assert len(forked_pids) == 2
-    for pid in forked_pids:
+    assert len(forked_children) == 2
+    for pid in forked_children:
         assert_reaped(pid)
     assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize("how", ["raises", "killed"])
-def test_a_failed_child_share_is_run_again_here(forked_pids, how):
+def test_a_failed_child_share_is_run_again_here(forked_children, how):
     parent = os.getpid()
 
     def fragile(progress):
@@ -124,8 +97,8 @@ def test_a_failed_child_share_is_run_again_here(forked_pids, how):
     first, second = forking.run([((1, 1), lambda progress: np.zeros((1, 1))),
                                  ((3, 2), fragile)], lambda fraction: None)
     np.testing.assert_array_equal(second, np.full((3, 2), 7.0))
-    assert len(forked_pids) == 1 and forked_pids.failed == 1
-    assert_reaped(forked_pids[0])
+    assert len(forked_children) == 1 and forked_children.failed == 1
+    assert_reaped(forked_children[0])
 
 
 def test_an_error_everywhere_is_raised_here():
@@ -147,7 +120,7 @@ def test_no_fork_possible_runs_the_shares_here(monkeypatch, call):
     assert all(np.all(r == os.getpid()) for r in results)
 
 
-def test_children_reaped_by_someone_else_still_deliver(forked_pids):
+def test_children_reaped_by_someone_else_still_deliver(forked_children):
     """With SIGCHLD ignored the system reaps the children itself (os.waitpid then fails):
     their shares still count, nothing is run twice."""
     before = signal.signal(signal.SIGCHLD, signal.SIG_IGN)
@@ -155,10 +128,10 @@ def test_children_reaped_by_someone_else_still_deliver(forked_pids):
         results = forking.run([pid_share((1, 2)), pid_share((2, 2))], lambda fraction: None)
     finally:
         signal.signal(signal.SIGCHLD, before)
-    assert results[1][0, 0] == forked_pids[0] and forked_pids.failed == 0
+    assert results[1][0, 0] == forked_children[0] and forked_children.failed == 0
 
 
-def test_descriptors_beyond_1024(forked_pids):
+def test_descriptors_beyond_1024(forked_children):
     """A process with many files open (a QGIS project of many layers) still waits for its
     children (select.select cannot watch a descriptor from 1024 on)."""
     import resource
@@ -174,10 +147,10 @@ def test_descriptors_beyond_1024(forked_pids):
     finally:
         for fd in opened:
             os.close(fd)
-    assert results[1][0, 0] == forked_pids[0] and forked_pids.failed == 0
+    assert results[1][0, 0] == forked_children[0] and forked_children.failed == 0
 
 
-def test_forked_from_another_thread(forked_pids):
+def test_forked_from_another_thread(forked_children):
     """As in the desktop, where an algorithm runs on a task's thread."""
     import threading
 
@@ -187,8 +160,8 @@ def test_forked_from_another_thread(forked_pids):
     worker.start()
     worker.join(60)
     (results,) = got
-    assert results[0][0, 0] == os.getpid() and results[1][0, 0] == forked_pids[0]
-    assert forked_pids.failed == 0
+    assert results[0][0, 0] == os.getpid() and results[1][0, 0] == forked_children[0]
+    assert forked_children.failed == 0
 
 
 def test_the_environment_can_turn_forking_off(monkeypatch):
@@ -199,7 +172,7 @@ def test_the_environment_can_turn_forking_off(monkeypatch):
 
 
 @pytest.mark.parametrize("metric", rating.METRICS)
-def test_forked_ratings_are_bit_identical(metric, monkeypatch, forked_pids):
+def test_forked_ratings_are_bit_identical(metric, monkeypatch, forked_children):
     """rate_dem on 1, 2 and 3 shares, forked (the thresholds made small so that this grid
     and its chunks are split), gives the ratings of one process bit for bit."""
     rng = np.random.default_rng(3000 + metric)
@@ -208,20 +181,20 @@ def test_forked_ratings_are_bit_identical(metric, monkeypatch, forked_pids):
     spacing = rng.uniform(20.0, 35.0, z.shape[0])
     one = rating.rate_dem(z, metric=metric, row_spacing=spacing, col_spacing=30.0,
                           kernel="numpy", threads=1)
-    assert forked_pids == []
+    assert forked_children == []
     monkeypatch.setattr(rating, "MIN_PROFILES_PER_PROCESS", 16)
     monkeypatch.setattr(rating, "MIN_CELLS_PER_PROCESS", 1000)
     for threads, chunk_cells, forks in ((2, None, 1), (3, None, 2), (3, 30_000, 6)):
         # 30,000 cells: chunks of 130, 130, 130 and 30 profiles (the last too small to split).
-        forked_pids.clear()
+        forked_children.clear()
         many = rating.rate_dem(z, metric=metric, row_spacing=spacing, col_spacing=30.0,
                                kernel="numpy", threads=threads, chunk_cells=chunk_cells)
-        assert len(forked_pids) == forks and forked_pids.failed == 0
+        assert len(forked_children) == forks and forked_children.failed == 0
         for a, b in zip(one, many):
             np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
 
 
-def test_small_chunks_are_not_forked(forked_pids):
+def test_small_chunks_are_not_forked(forked_children):
     """Below MIN_PROFILES_PER_PROCESS profiles or MIN_CELLS_PER_PROCESS cells a share, a
     fork costs more than it gains: the chunk is rated here."""
     rng = np.random.default_rng(5)
@@ -231,12 +204,12 @@ def test_small_chunks_are_not_forked(forked_pids):
     assert few_cells.size < 2 * rating.MIN_CELLS_PER_PROCESS
     for z in (few_profiles, few_cells):
         rating.rate_profiles(z, kernel="numpy", threads=2)
-    assert forked_pids == []
+    assert forked_children == []
     rating.rate_profiles(np.vstack([few_cells, few_cells]), kernel="numpy", threads=2)
-    assert len(forked_pids) == 1
+    assert len(forked_children) == 1
 
 
-def test_forked_rating_is_cancelled(monkeypatch, forked_pids):
+def test_forked_rating_is_cancelled(monkeypatch, forked_children):
     monkeypatch.setattr(rating, "MIN_CELLS_PER_PROCESS", 1000)
     z = np.random.default_rng(6).random((300, 200))
     calls = []
@@ -247,6 +220,6 @@ def test_forked_rating_is_cancelled(monkeypatch, forked_pids):
 
     with pytest.raises(rating.Cancelled):
         rating.rate_dem(z, progress=cancel, kernel="numpy", threads=2)
-    assert forked_pids
-    for pid in forked_pids:
+    assert forked_children
+    for pid in forked_children:
         assert_reaped(pid)

@@ -814,7 +814,8 @@ def test_strips_share_their_rating_threads(run_alg, write_dem, tmp_path, monkeyp
         np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
 
 
-def test_numpy_shares_run_in_forked_processes(run_alg, write_dem, tmp_path, monkeypatch):
+def test_numpy_shares_run_in_forked_processes(run_alg, write_dem, tmp_path, monkeypatch,
+                                              forked_children):
     """With the NumPy kernel on two threads, each share but the first is rated in a forked
     process (the log says so, and how to keep threads), the ratings those of one thread bit for
     bit; TERRAIN_SKETCH_FORK=0 forks nothing and says nothing of it."""
@@ -823,22 +824,6 @@ def test_numpy_shares_run_in_forked_processes(run_alg, write_dem, tmp_path, monk
     monkeypatch.setenv(rating.KERNEL_VARIABLE, "numpy")
     monkeypatch.setattr(rating, "MIN_CELLS_PER_PROCESS", 1000)  # split even this small DEM
     monkeypatch.setattr(rating, "MIN_PROFILES_PER_PROCESS", 8)
-    forks, failed = [], []
-    real_fork, real_wait = os.fork, forking._Child.wait
-
-    def recording_fork():
-        pid = real_fork()
-        if pid:
-            forks.append(pid)
-        return pid
-
-    def recording_wait(child, report):
-        result = real_wait(child, report)
-        failed.append(result is None)
-        return result
-
-    monkeypatch.setattr(forking.os, "fork", recording_fork)
-    monkeypatch.setattr(forking._Child, "wait", recording_wait)
     z = terrain(90, 70, seed=22)
     z[30:33, 40] = -9999
     dem = write_dem(tmp_path / "dem.tif", z, (0, 30, 0, 0, 0, -30), 32611, -9999)
@@ -847,12 +832,12 @@ def test_numpy_shares_run_in_forked_processes(run_alg, write_dem, tmp_path, monk
         monkeypatch.setenv(rating.THREADS_VARIABLE, threads)
         monkeypatch.setenv(forking.VARIABLE, fork)
         feedback = _Log()
-        forks.clear()
+        forked_children.clear()
         run_alg(dem, tmp_path / f"r{threads}{fork}.tif", feedback=feedback)
         said[threads + fork] = [line for line in feedback.lines if "forked" in line]
-        assert len(forks) == (threads == "2" and fork == "1")
+        assert len(forked_children) == (threads == "2" and fork == "1")
         written[threads + fork] = read_ratings(tmp_path / f"r{threads}{fork}.tif")[:2]
-    assert said["11"] == said["20"] == [] and failed == [False]  # no share rated twice
+    assert said["11"] == said["20"] == [] and forked_children.failed == 0  # none rated twice
     assert said["21"] == [
         "The NumPy kernel rates each chunk of profiles of 2000 cells or more in up to 2 "
         "processes at once, this one and forked copies of it: threads would share Python's "
