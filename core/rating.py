@@ -60,9 +60,10 @@ THREADS_VARIABLE = "TERRAIN_SKETCH_THREADS"
 MIN_PROFILES_PER_THREAD = 1000
 # Where it can (Linux), the NumPy kernel runs each share of a chunk but one in a forked
 # process instead (core/forking.py): no GIL is shared, so two shares of 1000 x 1000 ran 1.9
-# times as fast as one.  A fork costs 2 ms here, 7 ms in a process with QGIS loaded; two
-# shares gained nothing at 45,000 cells, 1.13x at 80,000, 1.58x at 500,000 (docs/performance.md,
-# "The NumPy kernel on two cores"): a share takes at least this many profiles and cells.
+# times as fast as one.  A fork costs 2 ms in a bare Python process, 7 ms in one with QGIS
+# loaded; two shares gained nothing at 45,000 cells, 1.13x at 80,000, 1.58x at 500,000
+# (docs/performance.md, "The NumPy kernel on two cores"): a share takes at least this many
+# profiles and cells.
 MIN_PROFILES_PER_PROCESS = 64
 MIN_CELLS_PER_PROCESS = 100_000
 THREAD_NAME = "terrain-sketch-rating"
