@@ -212,14 +212,14 @@ def test_small_chunks_are_not_forked(forked_children):
 def test_forked_rating_is_cancelled(monkeypatch, forked_children):
     monkeypatch.setattr(rating, "MIN_CELLS_PER_PROCESS", 1000)
     z = np.random.default_rng(6).random((300, 200))
-    calls = []
+    seen = []
 
-    def cancel(fraction):
-        calls.append(fraction)
-        return len(calls) < 3
+    def cancel_midway(fraction):
+        seen.append(fraction)
+        return fraction < 0.2
 
     with pytest.raises(rating.Cancelled):
-        rating.rate_dem(z, progress=cancel, kernel="numpy", threads=2)
-    assert forked_children
+        rating.rate_dem(z, progress=cancel_midway, kernel="numpy", threads=2)
+    assert 0.2 <= seen[-1] < 1.0 and forked_children
     for pid in forked_children:
         assert_reaped(pid)
