@@ -17,8 +17,9 @@ SYSTEM_PYTHON := /usr/bin/python3
 VENV := .venv
 VENV_PYTHON := $(VENV)/bin/python
 VENV_STAMP := $(VENV)/.installed
+# ffmpeg: the animation's MP4 (OUTPUT_MP4; its tests skip without it).
 DEBIAN_PACKAGES := qgis python3-qgis qgis-providers gdal-bin python3-gdal python3-matplotlib \
-                   python3-numba python3-venv python3-plotly python3-pil
+                   python3-numba python3-venv python3-plotly python3-pil ffmpeg
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 export QT_QPA_PLATFORM ?= offscreen

@@ -24,7 +24,8 @@ SUITE=trixie
 # Bounded so CI (90 minutes for everything) cannot hang here: a first build takes ~10-20 min.
 BUILD_TIMEOUT=${TERRAIN_SKETCH_CHROOT_TIMEOUT:-2400}
 PACKAGES=(qgis python3-qgis qgis-providers gdal-bin python3-gdal python3-numpy python3-numba
-          python3-pytest python3-hypothesis python3-matplotlib python3-plotly locales-all make)
+          python3-pytest python3-hypothesis python3-matplotlib python3-plotly locales-all make
+          ffmpeg)
 REPO=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd -P)
 SHARED=$(dirname "$REPO")/shared
 
